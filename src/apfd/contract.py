@@ -1,0 +1,171 @@
+"""The one data contract: per-note and per-video schemas, used by every reader and writer.
+
+``notes.parquet`` (one row per MIDI note) and ``video.json`` (one object per video)
+are what ``apfd extract`` writes; the Delta tables ``notes`` and ``videos`` of the
+dataset hold the same columns (``videos`` flattens ``video.json`` and adds the
+build's bookkeeping). Finger order in ``probs`` is L1..L5, R1..R5.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+from pydantic import BaseModel, ConfigDict, Field
+
+FINGERS = ("L1", "L2", "L3", "L4", "L5", "R1", "R2", "R3", "R4", "R5")
+N_FINGERS = len(FINGERS)
+
+#: Note statuses: 'ok' means the distribution is measured from a seen hand.
+STATUSES = ("ok", "no_hand", "outside_keyboard", "outside_video", "human")
+
+NOTES_SCHEMA = pa.schema(
+    [
+        pa.field("video_id", pa.string(), nullable=False),
+        pa.field("note_index", pa.int32(), nullable=False),
+        pa.field("pitch", pa.int16(), nullable=False),
+        pa.field("onset_s", pa.float64(), nullable=False),
+        pa.field("offset_s", pa.float64(), nullable=False),
+        pa.field("video_time_s", pa.float64(), nullable=False),
+        pa.field("velocity", pa.int16(), nullable=False),
+        pa.field("hand", pa.string()),
+        pa.field("finger", pa.int8()),
+        pa.field("pig_finger", pa.int8()),
+        pa.field("confidence", pa.float32()),
+        pa.field("probs", pa.list_(pa.float32(), N_FINGERS)),
+        pa.field("n_frames", pa.int16(), nullable=False),
+        pa.field("status", pa.string(), nullable=False),
+    ]
+)
+
+#: Columns of the dataset's ``videos`` Delta table (one row per video and build).
+VIDEOS_SCHEMA = pa.schema(
+    [
+        pa.field("video_id", pa.string(), nullable=False),
+        pa.field("status", pa.string(), nullable=False),  # 'ok' | 'failed'
+        pa.field("reason", pa.string()),
+        pa.field("video_sha256", pa.string()),
+        pa.field("midi_sha256", pa.string()),
+        pa.field("fps", pa.float64()),
+        pa.field("n_frames", pa.int32()),
+        pa.field("width", pa.int32()),
+        pa.field("height", pa.int32()),
+        pa.field("midi_to_video_offset_s", pa.float64()),
+        pa.field("alignment_method", pa.string()),
+        pa.field("keyboard_corners", pa.list_(pa.float64(), 8)),
+        pa.field("n_keys", pa.int16()),
+        pa.field("lowest_pitch", pa.int16()),
+        pa.field("n_notes", pa.int32()),
+        pa.field("piece_confidence", pa.float64()),
+        pa.field("mean_log_confidence", pa.float64()),
+        pa.field("models", pa.string()),  # JSON {file: sha256}
+        pa.field("video_json", pa.string()),  # the full video.json, for provenance
+        pa.field("title", pa.string()),
+        pa.field("composer", pa.string()),
+        pa.field("licence", pa.string()),
+    ]
+)
+
+
+class KeyboardInfo(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    corners: list[list[float]] = Field(min_length=4, max_length=4)
+    n_keys: int
+    lowest_pitch: int
+
+
+class VideoMeta(BaseModel):
+    """Schema of ``video.json``."""
+
+    model_config = ConfigDict(extra="allow")
+    video_id: str
+    fps: float
+    n_frames: int
+    width: int
+    height: int
+    midi_to_video_offset_s: float
+    alignment_method: Literal["given", "audio", "video_search", "audio+video_search"] | str
+    keyboard: KeyboardInfo
+    n_notes: int
+    piece_confidence: float
+    mean_log_confidence: float
+    models: dict[str, str]
+    timings_s: dict[str, float]
+    alignment: dict[str, Any] = Field(default_factory=dict)
+    hands: dict[str, Any] = Field(default_factory=dict)
+
+
+def empty_notes() -> pa.Table:
+    return NOTES_SCHEMA.empty_table()
+
+
+def validate_notes(table: pa.Table) -> pa.Table:
+    """Cast to the contract schema and check the invariants; raises ValueError."""
+    missing = [n for n in NOTES_SCHEMA.names if n not in table.column_names]
+    if missing:
+        raise ValueError(f"notes table lacks columns {missing}")
+    table = table.select(NOTES_SCHEMA.names).cast(NOTES_SCHEMA)
+    if table.num_rows == 0:
+        return table
+    d = table.to_pydict()
+    for i in range(table.num_rows):
+        status = d["status"][i]
+        if status not in STATUSES:
+            raise ValueError(f"row {i}: unknown status {status!r}")
+        probs, hand, finger, pig = d["probs"][i], d["hand"][i], d["finger"][i], d["pig_finger"][i]
+        if probs is None:
+            if hand is not None or finger is not None:
+                raise ValueError(f"row {i}: hand/finger set without probs")
+            continue
+        if not math.isclose(sum(probs), 1.0, abs_tol=1e-3) or min(probs) < 0:
+            raise ValueError(f"row {i}: probs do not form a distribution")
+        if hand not in ("L", "R") or finger is None or not 1 <= finger <= 5:
+            raise ValueError(f"row {i}: hand/finger invalid ({hand!r}, {finger!r})")
+        if pig != (finger if hand == "R" else -finger):
+            raise ValueError(f"row {i}: pig_finger {pig} disagrees with {hand}{finger}")
+    idx = np.asarray(d["note_index"])
+    if not np.array_equal(np.sort(idx), np.arange(len(idx))):
+        raise ValueError("note_index must be 0..n-1")
+    return table
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write via a temporary file in the same folder, then rename: never half-written."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_notes(table: pa.Table, path: Path) -> None:
+    table = validate_notes(table)
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, compression="zstd")
+    atomic_write_bytes(path, sink.getvalue().to_pybytes())
+
+
+def read_notes(path: Path) -> pa.Table:
+    return validate_notes(pq.read_table(path))
+
+
+def write_video_meta(meta: VideoMeta, path: Path) -> None:
+    atomic_write_bytes(path, (meta.model_dump_json(indent=2) + "\n").encode())
+
+
+def read_video_meta(path: Path) -> VideoMeta:
+    return VideoMeta.model_validate(json.loads(Path(path).read_text()))

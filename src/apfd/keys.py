@@ -1,0 +1,203 @@
+"""Piano key geometry in rectified keyboard coordinates, and its image mapping.
+
+Rectified coordinates: ``x`` in white-key widths from the left edge of the
+lowest (white) key, ``y`` from 0 at the far end of the keys (the back, top of a
+top-down image) to 1 at the front edge the player touches.
+
+Black keys sit at their real places in the octave: at the back of a piano the
+twelve keys of an octave are (very nearly) equally wide, 7/12 of a white key, so
+semitone ``s`` of an octave spans ``[s, s + 1] * 7/12`` white widths from its C.
+C#/D# and F#/G#/A# are therefore *not* centred on white-key boundaries.
+White keys are narrow at the back between black keys and full width at the front.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import cv2
+import numpy as np
+
+#: Index of each pitch class among the white keys of its octave (None = black).
+_WHITE_INDEX = (0, None, 1, None, 2, 3, None, 4, None, 5, None, 6)
+BLACK_LENGTH = 0.63  # black key length / white key length (~95 mm / 150 mm)
+BLACK_WIDTH = 7.0 / 12.0  # white-key units
+NOTE_NAMES = ("C", "C#", "D", "D#", "E", "F", "F#", "G", "G#", "A", "A#", "B")
+
+#: Lowest pitch of the usual instrument sizes (number of keys -> MIDI pitch).
+STANDARD_LOWEST = {88: 21, 76: 28, 73: 28, 61: 36, 49: 36, 37: 48, 25: 48}
+
+
+def is_black(pitch: int) -> bool:
+    return _WHITE_INDEX[pitch % 12] is None
+
+
+def note_name(pitch: int) -> str:
+    return f"{NOTE_NAMES[pitch % 12]}{pitch // 12 - 1}"
+
+
+def white_index(pitch: int) -> float:
+    """Absolute white-key position of a pitch's left edge (C-1 = 0).
+
+    For a black key this is its (fractional) left edge in white-key units.
+    """
+    octave, pc = divmod(pitch, 12)
+    wi = _WHITE_INDEX[pc]
+    if wi is not None:
+        return 7.0 * octave + wi
+    return 7.0 * octave + pc * BLACK_WIDTH
+
+
+def count_white(lowest_pitch: int, n_keys: int) -> int:
+    return sum(1 for p in range(lowest_pitch, lowest_pitch + n_keys) if not is_black(p))
+
+
+@dataclass(frozen=True)
+class KeyboardLayout:
+    """Which keys an instrument has, and where each lies in rectified units."""
+
+    lowest_pitch: int = 21
+    n_keys: int = 88
+
+    def __post_init__(self) -> None:
+        if is_black(self.lowest_pitch):
+            raise ValueError("a keyboard layout must start on a white key")
+        if not 1 <= self.n_keys <= 128:
+            raise ValueError("n_keys must be within 1..128")
+
+    @property
+    def highest_pitch(self) -> int:
+        return self.lowest_pitch + self.n_keys - 1
+
+    @property
+    def pitches(self) -> range:
+        return range(self.lowest_pitch, self.lowest_pitch + self.n_keys)
+
+    @property
+    def n_white(self) -> int:
+        return count_white(self.lowest_pitch, self.n_keys)
+
+    @property
+    def origin(self) -> float:
+        return white_index(self.lowest_pitch)
+
+    def contains(self, pitch: int) -> bool:
+        return self.lowest_pitch <= pitch <= self.highest_pitch
+
+    def x_range(self, pitch: int) -> tuple[float, float]:
+        """Left/right edge of the key's widest part (front for white keys)."""
+        x0 = white_index(pitch) - self.origin
+        return (x0, x0 + (BLACK_WIDTH if is_black(pitch) else 1.0))
+
+    def centre_x(self, pitch: int) -> float:
+        x0, x1 = self.x_range(pitch)
+        return 0.5 * (x0 + x1)
+
+    def width(self, pitch: int) -> float:
+        return BLACK_WIDTH if is_black(pitch) else 1.0
+
+    def polygon(self, pitch: int) -> np.ndarray:
+        """Key outline (N x 2, rectified), clockwise from the back-left corner."""
+        x0, x1 = self.x_range(pitch)
+        if is_black(pitch):
+            return np.array([[x0, 0.0], [x1, 0.0], [x1, BLACK_LENGTH], [x0, BLACK_LENGTH]])
+        left_black = pitch - 1 >= self.lowest_pitch and is_black(pitch - 1)
+        right_black = pitch + 1 <= self.highest_pitch and is_black(pitch + 1)
+        bx0 = self.x_range(pitch - 1)[1] if left_black else x0
+        bx1 = self.x_range(pitch + 1)[0] if right_black else x1
+        pts = [[bx0, 0.0], [bx1, 0.0]]
+        if right_black:
+            pts += [[bx1, BLACK_LENGTH], [x1, BLACK_LENGTH]]
+        pts += [[x1, 1.0], [x0, 1.0]]
+        if left_black:
+            pts += [[x0, BLACK_LENGTH], [bx0, BLACK_LENGTH]]
+        return np.array(pts, dtype=np.float64)
+
+    def key_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(pitches, centre x, width) for every key, as arrays for vectorised use."""
+        p = np.array(list(self.pitches), dtype=np.int16)
+        cx = np.array([self.centre_x(int(q)) for q in p])
+        w = np.array([self.width(int(q)) for q in p])
+        return p, cx, w
+
+
+def order_corners(pts: np.ndarray) -> np.ndarray:
+    """Order four points as top-left, top-right, bottom-right, bottom-left."""
+    pts = np.asarray(pts, dtype=np.float64).reshape(4, 2)
+    by_y = pts[np.argsort(pts[:, 1])]
+    top = by_y[:2][np.argsort(by_y[:2, 0])]
+    bottom = by_y[2:][np.argsort(by_y[2:, 0])]
+    return np.array([top[0], top[1], bottom[1], bottom[0]])
+
+
+@dataclass(frozen=True)
+class KeyboardGeometry:
+    """A keyboard found in an image: its quad, its layout and the homography.
+
+    ``corners`` are image pixels in the order top-left, top-right, bottom-right,
+    bottom-left, where *top* is the far end of the keys.
+    """
+
+    corners: np.ndarray
+    layout: KeyboardLayout = field(default_factory=KeyboardLayout)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "corners", np.asarray(self.corners, dtype=np.float64).reshape(4, 2))
+
+    @property
+    def n_keys(self) -> int:
+        return self.layout.n_keys
+
+    @property
+    def lowest_pitch(self) -> int:
+        return self.layout.lowest_pitch
+
+    @cached_property
+    def homography(self) -> np.ndarray:
+        """3x3 matrix mapping image pixels to rectified keyboard coordinates."""
+        w = float(self.layout.n_white)
+        dst = np.array([[0, 0], [w, 0], [w, 1], [0, 1]], dtype=np.float32)
+        return cv2.getPerspectiveTransform(self.corners.astype(np.float32), dst).astype(np.float64)
+
+    @cached_property
+    def inverse_homography(self) -> np.ndarray:
+        return np.linalg.inv(self.homography)
+
+    def to_rectified(self, points: np.ndarray) -> np.ndarray:
+        return _apply_h(self.homography, points)
+
+    def to_image(self, points: np.ndarray) -> np.ndarray:
+        return _apply_h(self.inverse_homography, points)
+
+    @property
+    def width_px(self) -> float:
+        """Mean length of the front and back edges in pixels."""
+        c = self.corners
+        return float(0.5 * (np.linalg.norm(c[1] - c[0]) + np.linalg.norm(c[2] - c[3])))
+
+    def key_polygons(self) -> dict[int, np.ndarray]:
+        """Pitch -> key outline in image pixels."""
+        return {p: self.to_image(self.layout.polygon(p)) for p in self.layout.pitches}
+
+    def to_json(self) -> dict:
+        return {
+            "corners": [[round(float(x), 2), round(float(y), 2)] for x, y in self.corners],
+            "n_keys": self.n_keys,
+            "lowest_pitch": self.lowest_pitch,
+        }
+
+    @classmethod
+    def from_json(cls, d: dict) -> "KeyboardGeometry":
+        return cls(np.array(d["corners"], dtype=np.float64),
+                   KeyboardLayout(int(d["lowest_pitch"]), int(d["n_keys"])))
+
+
+def _apply_h(h: np.ndarray, points: np.ndarray) -> np.ndarray:
+    pts = np.asarray(points, dtype=np.float64)
+    shape = pts.shape
+    flat = pts.reshape(-1, 2)
+    homog = np.concatenate([flat, np.ones((len(flat), 1))], axis=1) @ h.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = homog[:, :2] / homog[:, 2:3]
+    return out.reshape(shape)
