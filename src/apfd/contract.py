@@ -51,6 +51,7 @@ VIDEOS_SCHEMA = pa.schema(
         pa.field("video_id", pa.string(), nullable=False),
         pa.field("status", pa.string(), nullable=False),  # 'ok' | 'failed'
         pa.field("reason", pa.string()),
+        pa.field("extract_key", pa.string()),  # hash of inputs + parameters + models + code
         pa.field("video_sha256", pa.string()),
         pa.field("midi_sha256", pa.string()),
         pa.field("fps", pa.float64()),

@@ -1,0 +1,198 @@
+"""Finger assignment: a probability over the 10 fingers for every note.
+
+Paper-faithful mode (Moryossef et al.): for every frame of a press, a Gaussian on
+the fingertip's x centred on the key, sigma = the key's width, normalised over
+the fingers; the frames of the press are combined with exponentially declining
+weights; the piece confidence is the product of the per-note maxima.
+
+The default ``improved`` mode measures the same thing in rectified keyboard
+coordinates (the keyboard's homography, so perspective does not bend distances),
+with a per-key sigma (black keys are narrower) and a depth cue: a fingertip in
+front of the keys' front edge, or behind a key's back end, cannot be pressing it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import pyarrow as pa
+
+from apfd.contract import N_FINGERS, NOTES_SCHEMA
+from apfd.keys import BLACK_LENGTH, KeyboardGeometry, is_black
+from apfd.midi import Notes
+
+#: MediaPipe landmark indices of the five fingertips (thumb .. little finger).
+TIP_INDEX = (4, 8, 12, 16, 20)
+LOG_FLOOR = -12.0  # log-likelihood floor for the offset search (a fingertip ~5 sigma away)
+
+
+@dataclass(frozen=True)
+class AssignParams:
+    mode: Literal["paper", "improved"] = "improved"
+    half_life_frames: float = 2.0  # weight of the k-th frame of a press: 0.5 ** (k / half_life)
+    window_frames: int = 6  # frames of the press considered, from the onset frame on
+    stop_at_note_off: bool = True
+    sigma_scale: float = 1.0  # sigma = sigma_scale * key width
+    depth_sigma: float = 0.15  # improved mode: fall-off (key lengths) outside a key's depth range
+
+
+def fingertips(landmarks: np.ndarray) -> np.ndarray:
+    """[n_frames, 2, 21, >=2] hand landmarks -> [n_frames, 10, 2] fingertips (L1..L5, R1..R5)."""
+    tips = landmarks[:, :, list(TIP_INDEX), :2]
+    return tips.reshape(len(landmarks), N_FINGERS, 2).astype(np.float64)
+
+
+@dataclass(frozen=True)
+class KeyTargets:
+    """Per-note key position, width and depth range in the coordinates the mode uses."""
+
+    centre: np.ndarray  # [n] x of the key centre
+    sigma: np.ndarray  # [n]
+    y_lo: np.ndarray  # [n] rectified depth range where a pressing fingertip may be
+    y_hi: np.ndarray
+    on_keyboard: np.ndarray  # [n] bool
+
+
+def key_targets(pitches: np.ndarray, keyboard: KeyboardGeometry, params: AssignParams) -> KeyTargets:
+    layout = keyboard.layout
+    key_pitch, key_cx, key_w = layout.key_arrays()
+    idx = np.asarray(pitches, dtype=np.int64) - layout.lowest_pitch
+    on = (idx >= 0) & (idx < layout.n_keys)
+    safe = np.clip(idx, 0, layout.n_keys - 1)
+    cx = np.where(on, key_cx[safe], np.nan)
+    width = np.where(on, key_w[safe], 1.0)
+    black = np.array([is_black(int(p)) for p in key_pitch], dtype=bool)[safe]
+    y_hi = np.where(black, BLACK_LENGTH, 1.0)
+    y_lo = np.zeros(len(idx))
+    if params.mode == "improved":
+        return KeyTargets(cx, params.sigma_scale * width, y_lo, y_hi, on)
+    # Paper mode: image x of the key centre, sigma = the key's width in pixels.
+    y_mid = np.where(black, 0.5 * BLACK_LENGTH, 0.5 * (1.0 + BLACK_LENGTH))
+    x0 = keyboard.to_image(np.stack([cx - 0.5 * width, y_mid], axis=1))
+    x1 = keyboard.to_image(np.stack([cx + 0.5 * width, y_mid], axis=1))
+    centre = 0.5 * (x0[:, 0] + x1[:, 0])
+    sigma = params.sigma_scale * np.abs(x1[:, 0] - x0[:, 0])
+    return KeyTargets(centre, sigma, y_lo, y_hi, on)
+
+
+class FingerAssigner:
+    """Scores fingertips against notes; built once per video, reused per offset."""
+
+    def __init__(self, landmarks: np.ndarray, keyboard: KeyboardGeometry, fps: float,
+                 params: AssignParams = AssignParams()):
+        self.params = params
+        self.fps = float(fps)
+        self.keyboard = keyboard
+        tips = fingertips(landmarks)
+        self.n_frames = len(tips)
+        rect = keyboard.to_rectified(tips)
+        self.tip_y = rect[..., 1]
+        self.tip_x = rect[..., 0] if params.mode == "improved" else tips[..., 0]
+
+    # -- frames of each press -------------------------------------------------
+    def press_frames(self, notes: Notes, offset: float) -> tuple[np.ndarray, np.ndarray]:
+        """Frame indices [n, W] of each press and their validity mask."""
+        p = self.params
+        start = np.rint((notes.onset + offset) * self.fps).astype(np.int64)
+        frames = start[:, None] + np.arange(p.window_frames)[None, :]
+        valid = (frames >= 0) & (frames < self.n_frames)
+        if p.stop_at_note_off:
+            end = np.rint((notes.offset + offset) * self.fps).astype(np.int64)
+            valid &= frames <= np.maximum(end, start)[:, None]
+        return np.clip(frames, 0, max(self.n_frames - 1, 0)), valid
+
+    def log_likelihood(self, targets: KeyTargets, frames: np.ndarray) -> np.ndarray:
+        """[n, W, 10] log Gaussian of each fingertip against each note's key (-inf if unseen)."""
+        x = self.tip_x[frames]  # [n, W, 10]
+        mu = targets.centre[:, None, None]
+        sd = targets.sigma[:, None, None]
+        ll = -0.5 * ((x - mu) / sd) ** 2
+        if self.params.mode == "improved":
+            y = self.tip_y[frames]
+            below = np.clip(targets.y_lo[:, None, None] - y, 0, None)
+            beyond = np.clip(y - targets.y_hi[:, None, None], 0, None)
+            ll = ll - 0.5 * ((below + beyond) / self.params.depth_sigma) ** 2
+        return np.where(np.isfinite(ll), ll, -np.inf)
+
+    # -- outputs ----------------------------------------------------------------
+    def distributions(self, notes: Notes, offset: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per-note probabilities [n, 10] (NaN rows where nothing was seen), n_frames, status."""
+        targets = key_targets(notes.pitch, self.keyboard, self.params)
+        frames, valid = self.press_frames(notes, offset)
+        ll = self.log_likelihood(targets, frames)
+        seen = np.isfinite(ll).any(axis=2) & valid  # [n, W]
+        m = np.where(seen, ll.max(axis=2), 0.0)
+        e = np.exp(ll - m[..., None])
+        e = np.where(seen[..., None], e, 0.0)
+        per_frame = e / np.maximum(e.sum(axis=2, keepdims=True), 1e-300)
+        wk = self.frame_weights()[None, :] * seen
+        total = wk.sum(axis=1)
+        probs = np.einsum("nw,nwf->nf", wk, per_frame) / np.where(total > 0, total, 1.0)[:, None]
+        in_video = valid.any(axis=1)
+        status = np.where(~targets.on_keyboard, "outside_keyboard",
+                          np.where(~in_video, "outside_video",
+                                   np.where(total > 0, "ok", "no_hand")))
+        probs[status != "ok"] = np.nan
+        return probs, seen.sum(axis=1).astype(np.int16), status
+
+    def fit(self, notes: Notes, offset: float, targets: KeyTargets | None = None) -> float:
+        """Mean over notes of how well some fingertip sits on the pressed key during the press.
+
+        Unnormalised (log of the summed Gaussians, floored, averaged over the press
+        frames with the assignment's weights), so it rewards offsets at which a
+        fingertip is on each key while it sounds: the score of the offset search.
+        """
+        targets = targets if targets is not None else key_targets(notes.pitch, self.keyboard, self.params)
+        frames, valid = self.press_frames(notes, offset)
+        ll = self.log_likelihood(targets, frames)
+        with np.errstate(divide="ignore"):
+            near = np.maximum(np.log(np.exp(ll).sum(axis=2)), LOG_FLOOR)  # [n, W]
+        w = self.frame_weights()[None, :] * valid
+        per_note = np.where(w.sum(axis=1) > 0, (near * w).sum(axis=1) / np.maximum(w.sum(axis=1), 1e-12), LOG_FLOOR)
+        return float(per_note[targets.on_keyboard].mean()) if targets.on_keyboard.any() else LOG_FLOOR
+
+    def frame_weights(self) -> np.ndarray:
+        return 0.5 ** (np.arange(self.params.window_frames) / self.params.half_life_frames)
+
+
+def piece_confidence(confidence: np.ndarray) -> tuple[float, float]:
+    """(product of per-note maxima, mean log maximum) over the notes that have one."""
+    c = confidence[np.isfinite(confidence)]
+    if len(c) == 0:
+        return 0.0, float("-inf")
+    logs = np.log(np.clip(c, 1e-12, 1.0))
+    return float(np.exp(logs.sum())), float(logs.mean())
+
+
+def notes_table(video_id: str, notes: Notes, offset: float, probs: np.ndarray,
+                n_frames: np.ndarray, status: np.ndarray) -> pa.Table:
+    """Build the contract's notes table from the per-note distributions."""
+    n = len(notes)
+    ok = status == "ok"
+    best = np.where(ok, np.nanargmax(np.where(ok[:, None], probs, 0.0), axis=1), 0)
+    conf = np.where(ok, probs[np.arange(n), best] if n else np.zeros(0), np.nan)
+    hand = np.where(best < 5, "L", "R")
+    finger = best % 5 + 1
+    pig = np.where(hand == "R", finger, -finger)
+    probs_list = [None if not ok[i] else probs[i].astype(np.float32).tolist() for i in range(n)]
+    return pa.Table.from_pydict(
+        {
+            "video_id": [video_id] * n,
+            "note_index": np.arange(n, dtype=np.int32),
+            "pitch": notes.pitch.astype(np.int16),
+            "onset_s": notes.onset,
+            "offset_s": notes.offset,
+            "video_time_s": notes.onset + offset,
+            "velocity": notes.velocity.astype(np.int16),
+            "hand": [h if o else None for h, o in zip(hand, ok)],
+            "finger": pa.array([int(f) if o else None for f, o in zip(finger, ok)], pa.int8()),
+            "pig_finger": pa.array([int(g) if o else None for g, o in zip(pig, ok)], pa.int8()),
+            "confidence": pa.array([float(c) if o else None for c, o in zip(conf, ok)], pa.float32()),
+            "probs": pa.array(probs_list, NOTES_SCHEMA.field("probs").type),
+            "n_frames": n_frames.astype(np.int16),
+            "status": status.astype(str).tolist(),
+        },
+        schema=NOTES_SCHEMA,
+    )

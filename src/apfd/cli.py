@@ -1,0 +1,172 @@
+"""The ``apfd`` command line. Errors are one line on stderr and a non-zero exit."""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from apfd.errors import ApfdError
+
+app = typer.Typer(add_completion=False, pretty_exceptions_enable=False, no_args_is_help=True,
+                  help="Extract piano fingering from performance videos and build the APFD dataset.")
+err = Console(stderr=True)
+out = Console()
+
+
+def one_line_errors(fn):
+    """Turn expected failures into one stderr line + exit 2; anything else into exit 1."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except ApfdError as exc:
+            print(f"apfd: error: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}", file=sys.stderr)
+            raise typer.Exit(exc.exit_code) from None
+        except (typer.Exit, typer.Abort, KeyboardInterrupt):
+            raise
+        except Exception as exc:
+            if os.environ.get("APFD_DEBUG"):
+                raise
+            first = (str(exc).splitlines() or [""])[0]
+            print(f"apfd: internal error: {type(exc).__name__}: {first} (APFD_DEBUG=1 shows the traceback)",
+                  file=sys.stderr)
+            raise typer.Exit(1) from None
+
+    return wrapper
+
+
+@app.command()
+@one_line_errors
+def sample(out_dir: Annotated[Path, typer.Option("--out", help="folder to write the sample into")],
+           seed: Annotated[int, typer.Option(help="random seed of the performance")] = 0,
+           seconds: Annotated[float, typer.Option(help="length of the performance")] = 20.0) -> None:
+    """Render a synthetic performance: video.mp4, midi.mid, truth.parquet, meta.json."""
+    from apfd.synth.sample import render_sample
+
+    with err.status(f"rendering {seconds:g} s sample (seed {seed})"):
+        meta = render_sample(out_dir, seed=seed, seconds=seconds)
+    out.print(f"wrote {out_dir}/video.mp4, midi.mid, truth.parquet, meta.json "
+              f"({meta.get('n_notes', '?')} notes, offset {meta['midi_to_video_offset_s']:+.3f} s)")
+
+
+@app.command()
+@one_line_errors
+def extract(video: Annotated[Path, typer.Argument(help="performance video (top-down view)")],
+            midi: Annotated[Path, typer.Option("--midi", help="MIDI recorded with the video")],
+            out_dir: Annotated[Path, typer.Option("--out", help="folder for notes.parquet and video.json")],
+            audio: Annotated[Optional[Path], typer.Option(help="audio aligned with the video")] = None,
+            offset: Annotated[Optional[float], typer.Option(help="known MIDI-to-video offset in seconds")] = None,
+            video_id: Annotated[Optional[str], typer.Option("--video-id", help="id (default: file name)")] = None,
+            mode: Annotated[str, typer.Option(help="finger assignment: improved or paper")] = "improved") -> None:
+    """Assign a finger distribution to every note of one video."""
+    from apfd.assign import AssignParams
+    from apfd.extract import extract_video
+
+    if mode not in ("improved", "paper"):
+        raise typer.BadParameter("mode must be 'improved' or 'paper'")
+    columns = (TextColumn("{task.description}"), BarColumn(), TaskProgressColumn(), TimeRemainingColumn())
+    with Progress(*columns, console=err, transient=True) as bar:
+        tasks: dict[str, int] = {}
+
+        def progress(stage: str, done: int, total: int) -> None:
+            if stage not in tasks:
+                tasks[stage] = bar.add_task(stage, total=total)
+            bar.update(tasks[stage], completed=done)
+
+        meta = extract_video(video, midi, out_dir, audio=audio, offset=offset, video_id=video_id,
+                             params=AssignParams(mode=mode), progress=progress)
+    out.print(f"{meta.video_id}: {meta.n_notes} notes, offset {meta.midi_to_video_offset_s:+.3f} s "
+              f"({meta.alignment_method}), mean log confidence {meta.mean_log_confidence:.3f} -> {out_dir}")
+
+
+@app.command()
+@one_line_errors
+def hands(images: Annotated[list[Path], typer.Argument(help="images to find hands in")]) -> None:
+    """Print one JSON object per image with its (at most two) labelled hands."""
+    from apfd.hands.detect import HandDetector
+    from apfd.video import load_image
+
+    detector = HandDetector()
+    for path in images:
+        found = detector.detect(load_image(path))
+        print(json.dumps({"image": str(path), "hands": [h.to_json() for h in found]}))
+
+
+@app.command()
+@one_line_errors
+def keyboard(source: Annotated[Path, typer.Argument(help="a video or an image")],
+             debug_image: Annotated[Optional[Path], typer.Option(help="write the debug drawing here")] = None) -> None:
+    """Print the keyboard's corners, size, lowest pitch and every key's polygon as JSON."""
+    from apfd.keyboard import detect_keyboard, detect_keyboard_in_video, draw_keyboard
+    from apfd.video import check_file, load_image
+
+    check_file(source, "input")
+    image_suffixes = {".png", ".jpg", ".jpeg", ".bmp", ".webp"}
+    if source.suffix.lower() in image_suffixes:
+        frame = load_image(source)
+        geometry = detect_keyboard([frame])
+    else:
+        from apfd.video import probe, read_frames
+
+        geometry = detect_keyboard_in_video(source)
+        frame = next(iter(read_frames(source, [probe(source).n_frames // 2]).values()))
+    if debug_image:
+        import cv2
+
+        cv2.imwrite(str(debug_image), draw_keyboard(frame, geometry))
+    keys = [{"pitch": p, "polygon": [[round(float(x), 1), round(float(y), 1)] for x, y in poly]}
+            for p, poly in geometry.key_polygons().items()]
+    print(json.dumps({**geometry.to_json(), "keys": keys}))
+
+
+@app.command()
+@one_line_errors
+def build(catalog: Annotated[Optional[Path], typer.Option(help="catalog YAML (default: built-in sample)")] = None,
+          dataset: Annotated[Optional[Path], typer.Option(help="dataset folder (default: data/apfd)")] = None,
+          mode: Annotated[str, typer.Option(help="finger assignment: improved or paper")] = "improved") -> None:
+    """Run the build flow: extract every catalog video, commit the Delta tables once."""
+    from apfd.config import configure_prefect
+
+    configure_prefect()
+    from flows.build_dataset import build_dataset
+
+    summary = build_dataset(catalog=catalog, dataset=dataset, mode=mode)
+    change = "new version committed" if summary["committed"] else "nothing changed, no new version"
+    out.print(f"dataset: {summary['location']}\nversion: {summary['name']} (Delta version {summary['version']}; "
+              f"{change})\nnotes: {summary['n_notes']} from {summary['n_videos']} videos "
+              f"({summary['n_failed']} failed)")
+
+
+@app.command("eval")
+@one_line_errors
+def evaluate(pred: Annotated[Path, typer.Argument(help="predicted notes.parquet")],
+             truth: Annotated[Path, typer.Argument(help="truth notes (.parquet or .jsonl)")],
+             as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False) -> None:
+    """Accuracy and precision/recall/F1 at confidence thresholds 0, 0.5, 0.9 (paper's Table 1)."""
+    from apfd.evaluate import evaluate as run, load_fingering
+
+    result = run(load_fingering(pred), load_fingering(truth))
+    if as_json:
+        print(json.dumps(result))
+        return
+    out.print(f"notes: {result['truth_notes']} truth, {result['matched']} matched; "
+              f"accuracy (hand+finger) {result['accuracy']:.3f}, hand {result['hand_accuracy']:.3f}")
+    table = Table("confidence >", "precision", "recall", "F1", "notes")
+    for r in result["table"]:
+        table.add_row(f"{r['threshold']:g}", f"{r['precision']:.3f}", f"{r['recall']:.3f}", f"{r['f1']:.3f}",
+                      str(r["notes"]))
+    out.print(table)
+
+
+if __name__ == "__main__":
+    app()

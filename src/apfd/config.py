@@ -1,0 +1,62 @@
+"""Settings (pydantic-settings, ``APFD_*`` environment variables) and the Prefect environment.
+
+Embedded by default: Prefect runs on its ephemeral API with its home, results
+and caches inside the working directory (all gitignored), telemetry off.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="APFD_")
+
+    home: Path = Path.cwd()  # working directory the defaults below live in
+    dataset: Path | None = None  # default: HOME/data/apfd
+    work: Path | None = None  # per-video outputs of a build; default: HOME/data/work
+    cache: Path | None = None  # Prefect results and cache records; default: HOME/.apfd-cache
+    prefect_home: Path | None = None  # default: HOME/.prefect
+    keyboard_frames: int = 24  # frames combined to find the keyboard
+    seed: int = 0
+
+    @property
+    def dataset_dir(self) -> Path:
+        return self.dataset or self.home / "data" / "apfd"
+
+    @property
+    def work_dir(self) -> Path:
+        return self.work or self.home / "data" / "work"
+
+    @property
+    def cache_dir(self) -> Path:
+        return self.cache or self.home / ".apfd-cache"
+
+    @property
+    def prefect_dir(self) -> Path:
+        return self.prefect_home or self.home / ".prefect"
+
+
+def settings() -> Settings:
+    return Settings()
+
+
+def configure_prefect(s: Settings | None = None) -> None:
+    """Point Prefect at local, gitignored folders; call before ``import prefect``.
+
+    Values already in the environment win, so tests and deployments can override.
+    """
+    s = s or settings()
+    defaults = {
+        "PREFECT_HOME": str(s.prefect_dir),
+        "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
+        "PREFECT_LOCAL_STORAGE_PATH": str(s.cache_dir / "results"),
+        "PREFECT_RESULTS_PERSIST_BY_DEFAULT": "true",
+        "PREFECT_LOGGING_LEVEL": "INFO",
+        "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "90",
+    }
+    for key, value in defaults.items():
+        os.environ.setdefault(key, value)

@@ -1,0 +1,157 @@
+"""The versioned APFD dataset: Delta tables ``notes`` and ``videos`` under one folder.
+
+A build writes ONE commit per table: predicate overwrites that replace the rows
+of the videos whose extraction changed. ``notes`` is committed before
+``videos``; ``videos`` (with each video's ``extract_key``) is the record of what
+the dataset holds, so an interrupted build is redone, never half-counted.
+A build in which nothing changed commits nothing: no new version.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.compute as pc
+from deltalake import CommitProperties, DeltaTable, write_deltalake
+
+from apfd.contract import NOTES_SCHEMA, VIDEOS_SCHEMA, VideoMeta, validate_notes
+
+
+@dataclass(frozen=True)
+class DatasetInfo:
+    location: Path
+    version: int | None  # Delta version of the notes table
+    name: str | None  # dataset version name, e.g. 2026.12.13 or 2026.12.13.2
+    n_notes: int
+    n_videos: int
+    n_failed: int
+
+
+def notes_path(root: Path) -> Path:
+    return Path(root) / "notes"
+
+
+def videos_path(root: Path) -> Path:
+    return Path(root) / "videos"
+
+
+def video_row(meta: VideoMeta | None, *, video_id: str, extract_key: str, video_sha256: str | None,
+              midi_sha256: str | None, reason: str | None = None, catalog: dict | None = None) -> dict:
+    """One row of the ``videos`` table; ``meta`` None means the video failed."""
+    catalog = catalog or {}
+    row = {name: None for name in VIDEOS_SCHEMA.names}
+    row.update(video_id=video_id, extract_key=extract_key, video_sha256=video_sha256,
+               midi_sha256=midi_sha256, title=catalog.get("title"), composer=catalog.get("composer"),
+               licence=catalog.get("licence"))
+    if meta is None:
+        row.update(status="failed", reason=reason or "unknown error")
+        return row
+    row.update(
+        status="ok", fps=meta.fps, n_frames=meta.n_frames, width=meta.width, height=meta.height,
+        midi_to_video_offset_s=meta.midi_to_video_offset_s, alignment_method=meta.alignment_method,
+        keyboard_corners=[float(v) for xy in meta.keyboard.corners for v in xy],
+        n_keys=meta.keyboard.n_keys, lowest_pitch=meta.keyboard.lowest_pitch, n_notes=meta.n_notes,
+        piece_confidence=meta.piece_confidence, mean_log_confidence=meta.mean_log_confidence,
+        models=json.dumps(meta.models, sort_keys=True), video_json=meta.model_dump_json(),
+    )
+    return row
+
+
+def to_delta_notes(table: pa.Table) -> pa.Table:
+    """The notes contract as Delta stores it: Delta has no fixed-size list, so ``probs``
+    becomes a list<float32> (still of length 10 or null)."""
+    i = table.schema.get_field_index("probs")
+    return table.set_column(i, pa.field("probs", pa.list_(pa.float32())), table.column(i).cast(pa.list_(pa.float32())))
+
+
+def _load(path: Path) -> DeltaTable | None:
+    return DeltaTable(str(path)) if DeltaTable.is_deltatable(str(path)) else None
+
+
+def current_keys(root: Path) -> dict[str, tuple[str, str]]:
+    """video_id -> (extract_key, status) of what the dataset holds now."""
+    dt_ = _load(videos_path(root))
+    if dt_ is None:
+        return {}
+    t = dt_.to_pyarrow_table(columns=["video_id", "extract_key", "status"])
+    return {v: (k, s) for v, k, s in zip(*(t.column(c).to_pylist() for c in ("video_id", "extract_key", "status")))}
+
+
+def version_names(root: Path) -> list[tuple[int, str]]:
+    """(Delta version, dataset version name) of every build commit of ``notes``."""
+    dt_ = _load(notes_path(root))
+    if dt_ is None:
+        return []
+    out = []
+    for h in dt_.history():
+        name = h.get("apfd.dataset_version")
+        if name:
+            out.append((int(h["version"]), str(name)))
+    return sorted(out)
+
+
+def next_version_name(root: Path, today: dt.date | None = None) -> str:
+    """Date-based name; a second build on the same day gets a ``.N`` suffix."""
+    base = (today or dt.date.today()).strftime("%Y.%m.%d")
+    taken = {name for _, name in version_names(root)}
+    if base not in taken:
+        return base
+    n = 2
+    while f"{base}.{n}" in taken:
+        n += 1
+    return f"{base}.{n}"
+
+
+def _in_list(ids: list[str]) -> str:
+    quoted = ", ".join("'" + i.replace("'", "''") + "'" for i in ids)
+    return f"video_id IN ({quoted})"
+
+
+def _replace(path: Path, rows: pa.Table, ids: list[str], props: CommitProperties) -> None:
+    if _load(path) is None:
+        write_deltalake(str(path), rows, mode="append", commit_properties=props)
+    else:
+        write_deltalake(str(path), rows, mode="overwrite", predicate=_in_list(ids), commit_properties=props)
+
+
+def commit_build(root: Path, videos: list[dict], notes: list[pa.Table], metadata: dict,
+                 version_name: str | None = None) -> str | None:
+    """Commit the changed videos' rows; return the new version name, or None if nothing changed."""
+    root = Path(root)
+    held = current_keys(root)
+    changed = [v for v in videos if held.get(v["video_id"]) != (v["extract_key"], v["status"])]
+    if not changed:
+        return None
+    ids = sorted({v["video_id"] for v in changed})
+    ok_ids = {v["video_id"] for v in changed if v["status"] == "ok"}
+    parts = [validate_notes(t) for t in notes if t.num_rows]
+    all_notes = pa.concat_tables(parts) if parts else NOTES_SCHEMA.empty_table()
+    mask = pc.is_in(all_notes.column("video_id"), pa.array(sorted(ok_ids), pa.string()))
+    new_notes = to_delta_notes(all_notes.filter(mask))
+    name = version_name or next_version_name(root)
+    props = CommitProperties(custom_metadata={
+        "apfd.dataset_version": name,
+        "apfd.videos_changed": json.dumps(ids),
+        **{f"apfd.{k}": (v if isinstance(v, str) else json.dumps(v, sort_keys=True)) for k, v in metadata.items()},
+    })
+    _replace(notes_path(root), new_notes, ids, props)
+    rows = pa.Table.from_pylist(changed, schema=VIDEOS_SCHEMA)
+    _replace(videos_path(root), rows, ids, props)
+    return name
+
+
+def info(root: Path) -> DatasetInfo:
+    root = Path(root)
+    notes_dt, videos_dt = _load(notes_path(root)), _load(videos_path(root))
+    names = version_names(root)
+    n_notes = notes_dt.count() if notes_dt is not None else 0
+    n_videos = n_failed = 0
+    if videos_dt is not None:
+        status = videos_dt.to_pyarrow_table(columns=["status"]).column("status").to_pylist()
+        n_videos, n_failed = len(status), status.count("failed")
+    return DatasetInfo(root, notes_dt.version() if notes_dt is not None else None,
+                       names[-1][1] if names else None, int(n_notes), n_videos, n_failed)

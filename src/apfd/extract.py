@@ -1,0 +1,170 @@
+"""One video + its MIDI -> per-note finger distributions (``notes.parquet``) and ``video.json``.
+
+Each stage is a plain function so the CLI can run them in order and the Prefect
+tasks in ``tasks/`` can wrap, cache and retry them one by one.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Callable
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from apfd import align as alignment
+from apfd.assign import AssignParams, FingerAssigner, notes_table, piece_confidence
+from apfd.contract import VideoMeta, atomic_write_bytes, validate_notes
+from apfd.errors import InputError
+from apfd.keys import KeyboardGeometry
+from apfd.midi import Notes, read_midi
+from apfd.video import VideoInfo, check_file, iter_frames, probe
+
+VIDEO_ID = re.compile(r"^[A-Za-z0-9._-]{1,128}$")
+
+#: progress(stage, done, total): lets the CLI draw bars and flows log.
+Progress = Callable[[str, int, int], None]
+
+
+def safe_video_id(video_id: str | None, video: Path) -> str:
+    vid = video_id if video_id is not None else re.sub(r"[^A-Za-z0-9._-]+", "_", Path(video).stem)[:128]
+    if not VIDEO_ID.match(vid) or vid in (".", ".."):
+        raise InputError(f"invalid video id {vid!r}: use 1-128 of A-Z a-z 0-9 . _ -")
+    return vid
+
+
+def read_inputs(video: Path, midi: Path) -> tuple[VideoInfo, Notes]:
+    return probe(video), read_midi(midi)
+
+
+def find_keyboard(info: VideoInfo, notes: Notes, n_frames: int = 24, seed: int = 0) -> KeyboardGeometry:
+    from apfd.keyboard import detect_keyboard_in_video
+
+    return detect_keyboard_in_video(info.path, n_frames=n_frames, seed=seed, pitch_range=notes.pitch_range)
+
+
+def track_hands(info: VideoInfo, keyboard: KeyboardGeometry, progress: Progress | None = None):
+    """Hand landmarks for every frame (``HandTrack``)."""
+    from apfd.hands.track import track_video
+
+    report = (lambda done: progress("hands", done, info.n_frames)) if progress else None
+    return track_video(iter_frames(info.path), info.n_frames, keyboard, progress=report)
+
+
+def align(info: VideoInfo, notes: Notes, keyboard: KeyboardGeometry, landmarks: np.ndarray,
+          offset: float | None = None, audio: Path | None = None,
+          params: AssignParams = AssignParams()) -> alignment.Alignment:
+    """The MIDI-to-video offset: given, from the audio's first onset, or searched from the video."""
+    if offset is not None:
+        return alignment.Alignment(float(offset), "given")
+    assigner = FingerAssigner(landmarks, keyboard, info.fps, params)
+    source = check_file(audio, "audio file") if audio is not None else (info.path if info.has_audio else None)
+    if source is not None:
+        onset = alignment.first_audio_onset(alignment.load_audio(source))
+        if onset is not None:
+            return alignment.align_from_audio(assigner, notes, onset)
+    return alignment.search_offset(assigner, notes, info.duration_s)
+
+
+@dataclass
+class Assignment:
+    table: pa.Table
+    piece_confidence: float
+    mean_log_confidence: float
+
+
+def assign(video_id: str, info: VideoInfo, notes: Notes, keyboard: KeyboardGeometry,
+           landmarks: np.ndarray, offset: float, params: AssignParams = AssignParams()) -> Assignment:
+    assigner = FingerAssigner(landmarks, keyboard, info.fps, params)
+    probs, n_frames, status = assigner.distributions(notes, offset)
+    table = validate_notes(notes_table(video_id, notes, offset, probs, n_frames, status))
+    conf = np.array([np.nan if c is None else c for c in table.column("confidence").to_pylist()], dtype=np.float64)
+    pc, mlc = piece_confidence(conf)
+    return Assignment(table, pc, mlc)
+
+
+def hands_summary(landmarks: np.ndarray) -> dict:
+    seen = np.isfinite(landmarks[:, :, 0, 0])  # [frames, 2]
+    n = max(len(seen), 1)
+    return {
+        "left_seen_share": round(float(seen[:, 0].sum() / n), 4),
+        "right_seen_share": round(float(seen[:, 1].sum() / n), 4),
+        "both_seen_share": round(float(seen.all(axis=1).sum() / n), 4),
+    }
+
+
+def write_outputs(out_dir: Path, table: pa.Table, meta: VideoMeta) -> None:
+    """Write ``notes.parquet`` then ``video.json``, each atomically (never half-written)."""
+    import pyarrow.parquet as pq
+
+    out_dir = Path(out_dir)
+    sink = pa.BufferOutputStream()
+    pq.write_table(validate_notes(table), sink, compression="zstd")
+    notes_bytes = sink.getvalue().to_pybytes()
+    meta_bytes = (meta.model_dump_json(indent=2) + "\n").encode()
+    atomic_write_bytes(out_dir / "notes.parquet", notes_bytes)
+    atomic_write_bytes(out_dir / "video.json", meta_bytes)
+
+
+def build_meta(video_id: str, info: VideoInfo, notes: Notes, keyboard: KeyboardGeometry,
+               al: alignment.Alignment, result: Assignment, landmarks: np.ndarray,
+               models: dict[str, str], timings: dict[str, float], params: AssignParams) -> VideoMeta:
+    return VideoMeta(
+        video_id=video_id,
+        fps=info.fps,
+        n_frames=info.n_frames,
+        width=info.width,
+        height=info.height,
+        midi_to_video_offset_s=round(al.offset, 4),
+        alignment_method=al.method,
+        alignment=al.to_json(),
+        keyboard=keyboard.to_json(),
+        n_notes=len(notes),
+        piece_confidence=result.piece_confidence,
+        mean_log_confidence=result.mean_log_confidence,
+        models=models,
+        timings_s={k: round(v, 3) for k, v in timings.items()},
+        hands=hands_summary(landmarks),
+        assignment={"mode": params.mode, "half_life_frames": params.half_life_frames,
+                    "window_frames": params.window_frames},
+    )
+
+
+class _Timer:
+    def __init__(self) -> None:
+        self.timings: dict[str, float] = {}
+
+    @contextmanager
+    def __call__(self, stage: str):
+        t0 = time.perf_counter()
+        yield
+        self.timings[stage] = self.timings.get(stage, 0.0) + time.perf_counter() - t0
+
+
+def extract_video(video: Path, midi: Path, out_dir: Path, *, audio: Path | None = None,
+                  offset: float | None = None, video_id: str | None = None,
+                  params: AssignParams = AssignParams(), keyboard_frames: int = 24, seed: int = 0,
+                  progress: Progress | None = None) -> VideoMeta:
+    """Run every stage in order and write the two output files."""
+    from apfd.models import model_sha256s
+
+    timer = _Timer()
+    vid = safe_video_id(video_id, video)
+    models = model_sha256s()
+    with timer("probe"):
+        info, notes = read_inputs(video, midi)
+    with timer("keyboard"):
+        keyboard = find_keyboard(info, notes, keyboard_frames, seed)
+    with timer("hands"):
+        track = track_hands(info, keyboard, progress)
+    with timer("alignment"):
+        al = align(info, notes, keyboard, track.landmarks, offset, audio, params)
+    with timer("assignment"):
+        result = assign(vid, info, notes, keyboard, track.landmarks, al.offset, params)
+    meta = build_meta(vid, info, notes, keyboard, al, result, track.landmarks, models, timer.timings, params)
+    write_outputs(out_dir, result.table, meta)
+    return meta

@@ -1,0 +1,224 @@
+"""Still-image hand detection: tiled palm detection, landmarks, left/right labels.
+
+Hands in a top-down piano video are small (a 1920-px frame letterboxed to the
+palm model's 192 px leaves ~25 px per hand), so the palm model also runs on
+overlapping square tiles: over the keyboard band when the keyboard is known,
+else over the lower two thirds of the frame, where the hands play.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from apfd.hands.landmarks import LANDMARK_OUTPUTS, PALM_OUTPUTS, LandmarkModel, ModelFn, Runner
+from apfd.hands.palm import PALM_INPUT, PalmDetections, decode, iou_matrix, weighted_nms
+from apfd.hands.roi import Roi, box_from_landmarks, roi_from_landmarks, roi_from_palm
+from apfd.keys import KeyboardGeometry
+
+
+@dataclass
+class Hand:
+    """One detected hand; ``box`` and ``landmarks`` in image pixels (z scaled like x)."""
+
+    label: str
+    score: float
+    box: np.ndarray
+    landmarks: np.ndarray
+    handedness: float
+    presence: float
+
+    def to_json(self) -> dict:
+        return {
+            "label": self.label,
+            "score": round(float(self.score), 4),
+            "box": [round(float(v), 1) for v in self.box],
+            "landmarks": [[round(float(x), 1), round(float(y), 1)] for x, y in self.landmarks[:, :2]],
+        }
+
+
+@dataclass(frozen=True)
+class Tile:
+    """A square image region (may reach past the border; the outside is black)."""
+
+    x0: float
+    y0: float
+    side: float
+
+
+def _row_tiles(x_lo: float, x_hi: float, y0: float, side: float, overlap: float) -> list[Tile]:
+    """Tiles of ``side`` covering [x_lo, x_hi] at top ``y0``, overlapping by ``overlap``."""
+    span = x_hi - x_lo
+    if span <= side:
+        return [Tile((x_lo + x_hi - side) / 2, y0, side)]
+    n = int(np.ceil((span - side * overlap) / (side * (1 - overlap))))
+    n = max(n, 2)
+    xs = np.linspace(x_lo, x_hi - side, n)
+    return [Tile(float(x), y0, side) for x in xs]
+
+
+def frame_tiles(shape: tuple[int, ...], keyboard: KeyboardGeometry | None = None,
+                overlap: float = 0.25) -> list[Tile]:
+    """Letterboxed whole frame plus tiles over where the hands are expected."""
+    h, w = shape[:2]
+    side = max(h, w)
+    tiles = [Tile((w - side) / 2, (h - side) / 2, side)]
+    if keyboard is not None:
+        tiles += keyboard_tiles(shape, keyboard, overlap)
+    else:
+        band = 2 * h / 3
+        tiles += _row_tiles(0, w, h - band, band, overlap)
+        tiles += _row_tiles(0, w, h - band, band / 2, overlap)
+        tiles += _row_tiles(0, w, h - band / 2, band / 2, overlap)
+    return tiles
+
+
+def keyboard_tiles(shape: tuple[int, ...], keyboard: KeyboardGeometry,
+                   overlap: float = 0.25) -> list[Tile]:
+    """Square tiles along the keyboard, reaching from its back edge to in front of it.
+
+    The tile side follows the key depth in pixels (a hand is about 1.3 key
+    lengths long), so the hand fills a similar share of the palm input in
+    every video.
+    """
+    h, w = shape[:2]
+    c = keyboard.corners
+    depth = float(0.5 * (np.linalg.norm(c[3] - c[0]) + np.linalg.norm(c[2] - c[1])))
+    x_lo = max(0.0, float(c[:, 0].min()))
+    x_hi = min(float(w), float(c[:, 0].max()))
+    back = float(min(c[0, 1], c[1, 1]))
+    side = min(float(h), 3.0 * depth)
+    y0 = min(max(0.0, back - 0.5 * depth), max(0.0, h - side))
+    return _row_tiles(x_lo, x_hi, y0, side, overlap)
+
+
+def tile_input(image_bgr: np.ndarray, tile: Tile, size: int, out: np.ndarray) -> None:
+    """Write the tile, scaled to ``size`` px, RGB in [0, 1], into ``out`` (size,size,3)."""
+    h, w = image_bgr.shape[:2]
+    k = size / tile.side
+    x0, y0 = max(0, int(round(tile.x0))), max(0, int(round(tile.y0)))
+    x1 = min(w, int(round(tile.x0 + tile.side)))
+    y1 = min(h, int(round(tile.y0 + tile.side)))
+    out[...] = 0.0
+    if x1 <= x0 or y1 <= y0:
+        return
+    dx0 = int(round((x0 - tile.x0) * k))
+    dy0 = int(round((y0 - tile.y0) * k))
+    dw = max(1, min(size - dx0, int(round((x1 - x0) * k))))
+    dh = max(1, min(size - dy0, int(round((y1 - y0) * k))))
+    patch = cv2.resize(image_bgr[y0:y1, x0:x1], (dw, dh), interpolation=cv2.INTER_AREA)
+    rgb = cv2.cvtColor(patch, cv2.COLOR_BGR2RGB)
+    out[dy0 : dy0 + dh, dx0 : dx0 + dw] = rgb * (1.0 / 255.0)
+
+
+class PalmModel:
+    """Palm detection over a set of tiles, merged in image pixels."""
+
+    def __init__(self, model: ModelFn, min_score: float = 0.5, nms_iou: float = 0.3) -> None:
+        self.model = model
+        self.min_score = min_score
+        self.nms_iou = nms_iou
+
+    def __call__(self, image_bgr: np.ndarray, tiles: Sequence[Tile]) -> PalmDetections:
+        batch = np.empty((len(tiles), PALM_INPUT, PALM_INPUT, 3), np.float32)
+        for i, t in enumerate(tiles):
+            tile_input(image_bgr, t, PALM_INPUT, batch[i])
+        out = self.model(batch)
+        parts = []
+        for i, t in enumerate(tiles):
+            d = weighted_nms(decode(out["regressors"][i], out["scores"][i], self.min_score), self.nms_iou)
+            if not len(d):
+                continue
+            k = t.side / PALM_INPUT
+            off = np.array([t.x0, t.y0], np.float32)
+            parts.append(PalmDetections(d.boxes * k + np.tile(off, 2), d.keypoints * k + off, d.scores))
+        return weighted_nms(PalmDetections.concat(parts), self.nms_iou)
+
+
+@lru_cache(maxsize=2)
+def default_runner(which: str) -> Runner:
+    """One shared onnxruntime session per model for the whole process."""
+    from apfd import models
+
+    if which == "palm":
+        return Runner(models.load_session(models.PALM_MODEL), PALM_OUTPUTS)
+    return Runner(models.load_session(models.LANDMARK_MODEL), LANDMARK_OUTPUTS)
+
+
+def label_hands(hands: list[Hand], max_hands: int = 2) -> list[Hand]:
+    """Keep the best ``max_hands``; if two share a label the leftmost is 'L' (the paper's rule)."""
+    hands = sorted(hands, key=lambda h: -h.score)[:max_hands]
+    hands.sort(key=lambda h: float(h.landmarks[0, 0]))
+    if len(hands) == 2 and hands[0].label == hands[1].label:
+        hands[0].label, hands[1].label = "L", "R"
+    return hands
+
+
+class HandDetector:
+    """Finds up to two labelled hands in a BGR image.
+
+    ``min_score`` is the palm score that starts a landmark run; ``min_presence``
+    is the landmark model's hand-presence probability a hand must reach.
+    The landmark model's handedness is read on the crop fed to it: on the
+    mirrored crop (the default) a value above 0.5 means a *left* hand in these
+    top-down views (measured on piano-hands), on the unmirrored crop a right hand.
+    """
+
+    def __init__(self, min_score: float = 0.5, min_presence: float = 0.5, nms_iou: float = 0.3,
+                 max_candidates: int = 6, dedupe_iou: float = 0.4, refine: bool = True,
+                 mirror: bool = True, palm_model: ModelFn | None = None,
+                 landmark_model: ModelFn | None = None, box_margin: float = 0.05) -> None:
+        self.palm = PalmModel(palm_model or default_runner("palm"), min_score, nms_iou)
+        self.landmarks = LandmarkModel(landmark_model or default_runner("landmark"), mirror=mirror)
+        self.min_presence = min_presence
+        self.max_candidates = max_candidates
+        self.dedupe_iou = dedupe_iou
+        self.refine = refine
+        self.box_margin = box_margin
+
+    def palm_rois(self, image_bgr: np.ndarray, keyboard: KeyboardGeometry | None = None) -> list[Roi]:
+        """Candidate hand regions from the tiled palm detector, best first."""
+        dets = self.palm(image_bgr, frame_tiles(image_bgr.shape, keyboard))
+        order = np.argsort(-dets.scores)[: self.max_candidates]
+        return [roi_from_palm(dets.boxes[i], dets.keypoints[i]) for i in order]
+
+    def hands_from_rois(self, image_bgr: np.ndarray, rois: Sequence[Roi]) -> list[Hand]:
+        """Landmark the regions, drop absent hands, refine once and remove duplicates."""
+        res = self.landmarks(image_bgr, rois)
+        keep = np.flatnonzero(res.presence >= self.min_presence)
+        if self.refine and keep.size:
+            res2 = self.landmarks(image_bgr, [roi_from_landmarks(res.landmarks[i]) for i in keep])
+            better = res2.presence >= res.presence[keep]
+            for j, i in enumerate(keep):
+                if better[j]:
+                    res.landmarks[i] = res2.landmarks[j]
+                    res.presence[i] = res2.presence[j]
+                    res.handedness[i] = res2.handedness[j]
+        hands = [self._hand(res.landmarks[i], res.presence[i], res.handedness[i]) for i in keep]
+        return dedupe(hands, self.dedupe_iou)
+
+    def _hand(self, lms: np.ndarray, presence: float, handedness: float) -> Hand:
+        right = (handedness > 0.5) != self.landmarks.mirror
+        return Hand("R" if right else "L", float(presence),
+                    box_from_landmarks(lms, self.box_margin), lms.astype(np.float32),
+                    float(handedness), float(presence))
+
+    def detect(self, image_bgr: np.ndarray, keyboard: KeyboardGeometry | None = None) -> list[Hand]:
+        return label_hands(self.hands_from_rois(image_bgr, self.palm_rois(image_bgr, keyboard)))
+
+
+def dedupe(hands: list[Hand], iou: float) -> list[Hand]:
+    """Greedy removal of boxes overlapping a better hand by more than ``iou``."""
+    hands = sorted(hands, key=lambda h: -h.score)
+    if len(hands) < 2:
+        return hands
+    m = iou_matrix(np.stack([h.box for h in hands]), np.stack([h.box for h in hands]))
+    kept: list[int] = []
+    for i in range(len(hands)):
+        if all(m[i, j] <= iou for j in kept):
+            kept.append(i)
+    return [hands[i] for i in kept]

@@ -1,0 +1,98 @@
+"""Model calls: an ONNX runner with canonical output names, and the landmark step.
+
+Both MediaPipe models are wrapped by :class:`Runner`, which feeds an NHWC
+float32 batch and returns the outputs under canonical names; it batches when
+the model's batch axis is dynamic and loops otherwise. Any callable with the
+same signature (a fake in tests, a TFLite interpreter in experiments) can
+stand in for it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from apfd.hands.roi import Roi, crop, crop_matrix, to_image
+
+LANDMARK_INPUT = 224
+#: Canonical outputs of each model, in MediaPipe's (and the tflite file's) order.
+PALM_OUTPUTS = ("regressors", "scores")
+LANDMARK_OUTPUTS = ("landmarks", "presence", "handedness", "world_landmarks")
+
+ModelFn = Callable[[np.ndarray], dict[str, np.ndarray]]
+
+
+class Runner:
+    """Runs an onnxruntime session on a batch and names its outputs canonically.
+
+    Outputs whose names are not canonical are matched to ``canonical`` by
+    position, the order the converter keeps from the tflite graph.
+    """
+
+    def __init__(self, session: object, canonical: Sequence[str]) -> None:
+        self.session = session
+        inp = session.get_inputs()[0]  # type: ignore[attr-defined]
+        self.input_name: str = inp.name
+        dim0 = inp.shape[0] if inp.shape else 1
+        self.batched = not isinstance(dim0, int) or dim0 != 1
+        names = [o.name for o in session.get_outputs()]  # type: ignore[attr-defined]
+        if set(canonical) <= set(names):
+            self.names = list(canonical)
+            self.keys = list(canonical)
+        else:
+            self.names = names[: len(canonical)]
+            self.keys = list(canonical[: len(names)])
+
+    def __call__(self, batch: np.ndarray) -> dict[str, np.ndarray]:
+        batch = np.ascontiguousarray(batch, dtype=np.float32)
+        if self.batched or len(batch) == 1:
+            outs = self.session.run(self.names, {self.input_name: batch})  # type: ignore[attr-defined]
+        else:
+            parts = [self.session.run(self.names, {self.input_name: batch[i : i + 1]})  # type: ignore[attr-defined]
+                     for i in range(len(batch))]
+            outs = [np.concatenate([p[k] for p in parts]) for k in range(len(self.names))]
+        return dict(zip(self.keys, outs))
+
+
+@dataclass
+class LandmarkResult:
+    """Per-crop results in image pixels: landmarks (N,21,3), presence (N,), handedness (N,)."""
+
+    landmarks: np.ndarray
+    presence: np.ndarray
+    handedness: np.ndarray
+
+
+class LandmarkModel:
+    """Runs the hand landmark model on rotated regions of one image.
+
+    ``mirror`` feeds the mirrored crop: the model's handedness assumes a
+    selfie (mirrored) view, and a top-down camera is not one.
+    """
+
+    def __init__(self, model: ModelFn, mirror: bool = True, size: int = LANDMARK_INPUT) -> None:
+        self.model = model
+        self.mirror = mirror
+        self.size = size
+
+    def __call__(self, image_bgr: np.ndarray, rois: Sequence[Roi]) -> LandmarkResult:
+        n = len(rois)
+        if n == 0:
+            return LandmarkResult(np.zeros((0, 21, 3)), np.zeros(0), np.zeros(0))
+        batch = np.empty((n, self.size, self.size, 3), np.float32)
+        mats = []
+        for i, roi in enumerate(rois):
+            m = crop_matrix(roi, self.size, mirror=self.mirror)
+            mats.append(m)
+            patch = crop(image_bgr, m, self.size, border=cv2.BORDER_REPLICATE)
+            cv2.cvtColor(patch, cv2.COLOR_BGR2RGB, dst=patch)
+            np.multiply(patch, 1.0 / 255.0, out=batch[i], casting="unsafe")
+        out = self.model(batch)
+        raw = np.asarray(out["landmarks"], np.float64).reshape(n, 21, 3)
+        lms = np.stack([to_image(raw[i], mats[i]) for i in range(n)])
+        presence = np.asarray(out["presence"], np.float64).reshape(n)
+        hand = np.asarray(out["handedness"], np.float64).reshape(n)
+        return LandmarkResult(lms, presence, hand)

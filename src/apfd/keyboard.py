@@ -1,0 +1,638 @@
+"""Find the piano keyboard in video frames and name its keys.
+
+The keyboard is found from its most distinctive structure, the row of black
+keys: narrow dark blobs of equal size whose tops (back edge) and bottoms lie on
+two lines and whose spacing follows the 2+3 pattern of an octave. Matching the
+blobs to that pattern gives each black key's rectified position, from which a
+homography is fitted (so perspective and rotation are handled, and keys are
+placed from the image rather than by interpolating between corners). The back
+and front edges are then refined on the rectified image, the white keys are
+followed outwards to the ends of the keyboard (or the frame edge), and the
+octave is chosen from the instrument size or the piece's pitch range.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from apfd.errors import NoKeyboardError
+from apfd.keys import BLACK_LENGTH, STANDARD_LOWEST, KeyboardGeometry, KeyboardLayout
+from apfd.video import probe, read_frames, sample_frame_indices
+
+#: Centres of the five black keys of an octave, white-key units from its C.
+_BLACK_CENTRES = np.array([1.5, 3.5, 6.5, 8.5, 10.5]) * 7.0 / 12.0
+#: Semitone of each black key class (C#, D#, F#, G#, A#).
+_BLACK_SEMITONE = np.array([1, 3, 6, 8, 10])
+#: Semitone of each white key of an octave (C D E F G A B).
+_WHITE_SEMITONE = np.array([0, 2, 4, 5, 7, 9, 11])
+_MIN_BLACK_KEYS = 5  # fewer matched black keys is not evidence of a keyboard
+_PROVISIONAL_BLACK = BLACK_LENGTH  # rectified y of black-key bottoms before refinement
+_SX = 16.0  # rectified samples per white key (x)
+_SY = 160.0  # rectified samples per unit of y
+
+
+@dataclass(frozen=True)
+class _Blob:
+    """A dark, tall, narrow candidate black key.
+
+    Black keys seen off-axis lean (their sides show), so the blob keeps the
+    slope of its centre line, ``slope`` = dx/dy, and its mean width.
+    """
+
+    xm: float  # centre x at mid height
+    y0: float
+    y1: float
+    w: float
+    slope: float = 0.0
+
+    @property
+    def cx(self) -> float:
+        return self.xm
+
+    @property
+    def h(self) -> float:
+        return self.y1 - self.y0
+
+    def x_at(self, y: float) -> float:
+        return self.xm + self.slope * (y - 0.5 * (self.y0 + self.y1))
+
+
+@dataclass(frozen=True)
+class _KeyRow:
+    """Black keys matched to the octave pattern: blobs and their key indices."""
+
+    blobs: list[_Blob]
+    index: np.ndarray  # black-key index: octave * 5 + class (C# = 0 .. A# = 4)
+    rms: float  # residual of the 1-D fit, white-key units
+
+    @property
+    def u_centre(self) -> np.ndarray:
+        return 7.0 * (self.index // 5) + _BLACK_CENTRES[self.index % 5]
+
+
+# ----------------------------------------------------------------- combining
+
+
+def combine_frames(frames: list[np.ndarray]) -> np.ndarray:
+    """Per-pixel median of the frames' grey levels: removes hands and effects that move."""
+    if not frames:
+        raise NoKeyboardError("no keyboard found in 0 sampled frames")
+    grey = [f if f.ndim == 2 else cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in frames]
+    if len(grey) == 1:
+        return grey[0].copy()
+    stack = np.stack(grey)
+    return np.partition(stack, len(grey) // 2, axis=0)[len(grey) // 2]
+
+
+# ------------------------------------------------------------ black keys
+
+
+def _black_blobs(grey: np.ndarray, bw: float) -> list[_Blob]:
+    """Dark narrow blobs about ``bw`` pixels wide, separated from any dark background.
+
+    A horizontal closing fills objects narrower than the kernel with the
+    brightness beside them, so (closing - image) is high only on narrow dark
+    things lying on a bright surface: black keys, not the dark fallboard.
+    """
+    k = int(round(2.2 * bw)) | 1
+    closed = cv2.morphologyEx(grey, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_RECT, (k, 1)))
+    hat = cv2.subtract(closed, grey)
+    mask = ((hat.astype(np.int16) > 20) & (hat.astype(np.float32) > 0.45 * closed)).astype(np.uint8)
+    ow = max(2, int(round(bw / 3)))  # drop thin white-key gaps and stems
+    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_RECT, (ow, 3)))
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=4)
+    out = []
+    for i in range(1, n):
+        x, y, bw_box, h, area = (int(v) for v in stats[i])
+        mw = area / max(h, 1)
+        if not (0.5 * bw <= mw <= 2.0 * bw and h >= 2.0 * mw and h >= 8 and bw_box <= mw + 0.5 * h):
+            continue
+        ys, xs = np.nonzero(labels[y:y + h, x:x + bw_box] == i)
+        if len(ys) < 10:
+            continue
+        yc, xc = ys.mean(), xs.mean()
+        vy = float(((ys - yc) ** 2).mean())
+        slope = float(((ys - yc) * (xs - xc)).mean() / vy) if vy > 0 else 0.0
+        if abs(slope) > 0.3:
+            continue
+        ym = 0.5 * (h - 1)
+        out.append(_Blob(x + xc + slope * (ym - yc) + 0.5, float(y), float(y + h), float(mw), slope))
+    return out
+
+
+def _key_row_inliers(blobs: list[_Blob], rng: np.random.Generator) -> np.ndarray:
+    """Indices of the largest set of blobs whose tops and bottoms lie on two lines (RANSAC)."""
+    n = len(blobs)
+    if n < _MIN_BLACK_KEYS:
+        return np.zeros(0, dtype=int)
+    cx = np.array([b.cx for b in blobs])
+    top = np.array([b.y0 for b in blobs])
+    bot = np.array([b.y1 for b in blobs])
+    h = bot - top
+    w = np.array([b.w for b in blobs])
+    i, j = np.triu_indices(n, 1)
+    ok = (np.abs(h[i] - h[j]) < 0.15 * np.maximum(h[i], h[j])) & (np.abs(cx[i] - cx[j]) > 2 * w[i])
+    ok &= np.abs(w[i] - w[j]) < 0.4 * np.maximum(w[i], w[j])
+    i, j = i[ok], j[ok]
+    if len(i) == 0:
+        return np.zeros(0, dtype=int)
+    if len(i) > 4000:
+        pick = rng.choice(len(i), 4000, replace=False)
+        i, j = i[pick], j[pick]
+    dx = cx[j] - cx[i]
+    mt = (top[j] - top[i]) / dx
+    mb = (bot[j] - bot[i]) / dx
+    keep = (np.abs(mt) < 0.25) & (np.abs(mb) < 0.25)
+    i, j, mt, mb = i[keep], j[keep], mt[keep], mb[keep]
+    if len(i) == 0:
+        return np.zeros(0, dtype=int)
+    tol = np.maximum(2.0, 0.06 * 0.5 * (h[i] + h[j]))[:, None]
+    pt = top[i][:, None] + mt[:, None] * (cx[None, :] - cx[i][:, None])
+    pb = bot[i][:, None] + mb[:, None] * (cx[None, :] - cx[i][:, None])
+    wref = 0.5 * (w[i] + w[j])[:, None]
+    inl = (np.abs(top[None, :] - pt) < tol) & (np.abs(bot[None, :] - pb) < tol)
+    inl &= np.abs(w[None, :] - wref) < 0.45 * wref
+    best = int(np.argmax(inl.sum(axis=1)))
+    idx = np.flatnonzero(inl[best])
+    # refit both edges (quadratic: lens distortion bends them) and take the inliers again
+    for _ in range(3):
+        if len(idx) < 4:
+            break
+        deg = 2 if len(idx) >= 8 else 1
+        at = np.polyfit(cx[idx], top[idx], deg)
+        ab = np.polyfit(cx[idx], bot[idx], deg)
+        hm = float(np.median(h[idx]))
+        tl = max(2.0, 0.06 * hm)
+        wm = float(np.median(w[idx]))
+        idx = np.flatnonzero((np.abs(top - np.polyval(at, cx)) < tl) & (np.abs(bot - np.polyval(ab, cx)) < tl)
+                             & (np.abs(w - wm) < 0.45 * wm))
+    return idx
+
+
+def _match_pattern(t: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+    """Match sorted blob positions ``t`` (pixels along the key row) to the black-key pattern.
+
+    Searches scale (pixels per white key) and phase of a linear map, then
+    refines with a quadratic (perspective) map. Returns (black-key index per
+    blob, rms residual in white-key units, boolean mask of accepted blobs).
+    """
+    d = np.diff(t)
+    s0 = float(np.median(d)) / (7.0 / 6.0)
+    scales = s0 * np.exp(np.linspace(np.log(0.6), np.log(1.6), 90))
+    phases = np.arange(0.0, 7.0, 0.01)
+    tt = (t - t[0])
+    best = (np.inf, 0.0, 0.0)
+    for s in scales:
+        u = tt[None, :] / s + phases[:, None]  # (phase, blob)
+        r = _pattern_residual(u)
+        cost = np.minimum(r, 0.25) ** 2
+        tot = cost.sum(axis=1)
+        k = int(np.argmin(tot))
+        if tot[k] < best[0]:
+            best = (float(tot[k]), float(s), float(phases[k]))
+    _, s, ph = best
+    u = tt / s + ph
+    for _ in range(3):
+        idx = _nearest_black(u)
+        uc = 7.0 * (idx // 5) + _BLACK_CENTRES[idx % 5]
+        good = np.abs(u - uc) < 0.3
+        # one blob per key
+        good &= ~_duplicated(idx, np.abs(u - uc))
+        if good.sum() < 3:
+            break
+        deg = 2 if good.sum() >= 8 else 1
+        coef = np.polyfit(t[good], uc[good], deg)
+        u = np.polyval(coef, t)
+    idx = _nearest_black(u)
+    uc = 7.0 * (idx // 5) + _BLACK_CENTRES[idx % 5]
+    res = np.abs(u - uc)
+    good = (res < 0.25) & ~_duplicated(idx, res)
+    rms = float(np.sqrt(np.mean(res[good] ** 2))) if good.any() else np.inf
+    return idx, rms, good
+
+
+def _pattern_residual(u: np.ndarray) -> np.ndarray:
+    """Distance (white-key units) from each position to the nearest black-key centre."""
+    k = (np.mod(u, 7.0) * (len(_RESIDUAL_TABLE) - 1) / 7.0).astype(np.int64)
+    return _RESIDUAL_TABLE[k]
+
+
+def _residual_table(n: int = 2801) -> np.ndarray:
+    m = np.linspace(0.0, 7.0, n)[:, None]
+    c = np.concatenate([_BLACK_CENTRES - 7.0, _BLACK_CENTRES, _BLACK_CENTRES + 7.0])
+    return np.min(np.abs(m - c[None, :]), axis=1)
+
+
+_RESIDUAL_TABLE = _residual_table()
+
+
+def _nearest_black(u: np.ndarray) -> np.ndarray:
+    """Index (octave*5 + class) of the black key whose centre is nearest each position."""
+    octave = np.floor(u / 7.0)
+    cand_oct = octave[:, None] + np.array([-1, 0, 1])[None, :]
+    pos = 7.0 * cand_oct[:, :, None] + _BLACK_CENTRES[None, None, :]
+    dist = np.abs(pos - u[:, None, None]).reshape(len(u), -1)
+    k = np.argmin(dist, axis=1)
+    o = cand_oct.reshape(len(u), 3)[np.arange(len(u)), k // 5]
+    return (o * 5 + k % 5).astype(int)
+
+
+def _duplicated(idx: np.ndarray, res: np.ndarray) -> np.ndarray:
+    """True for every blob that shares its key index with a better-fitting blob."""
+    dup = np.zeros(len(idx), dtype=bool)
+    for v in np.unique(idx):
+        where = np.flatnonzero(idx == v)
+        if len(where) > 1:
+            keep = where[np.argmin(res[where])]
+            dup[where[where != keep]] = True
+    return dup
+
+
+def _find_key_row(grey: np.ndarray) -> _KeyRow | None:
+    """Best black-key row over a range of key sizes (largest matched set wins)."""
+    h, w = grey.shape
+    rng = np.random.default_rng(0)
+    best: _KeyRow | None = None
+    bw = max(3.0, w / 220.0)
+    while bw <= w / 22.0:
+        blobs = _black_blobs(grey, bw)
+        idx = _key_row_inliers(blobs, rng)
+        bw *= 1.35
+        if len(idx) < _MIN_BLACK_KEYS:
+            continue
+        row = [blobs[i] for i in idx]
+        row.sort(key=lambda b: b.cx)
+        cx = np.array([b.cx for b in row])
+        top = np.array([b.y0 for b in row])
+        m = np.polyfit(cx, top, 1)[0]
+        t = cx * np.cos(np.arctan(m)) + top * np.sin(np.arctan(m))
+        kidx, rms, good = _match_pattern(t)
+        if good.sum() < _MIN_BLACK_KEYS or rms > 0.12:
+            continue
+        cand = _KeyRow([b for b, g in zip(row, good) if g], kidx[good], rms)
+        if best is None or (len(cand.blobs), -cand.rms) > (len(best.blobs), -best.rms):
+            best = cand
+    return best
+
+
+# --------------------------------------------------------------- homography
+
+
+def _edge_crossings(grey: np.ndarray, b: _Blob, y: float) -> tuple[float, float] | None:
+    """Sub-pixel left/right edge of a black key on image row ``y`` (half-level crossings)."""
+    H, W = grey.shape
+    yi = int(round(y))
+    if not 0 <= yi < H:
+        return None
+    pad = int(max(3, round(1.3 * b.w)))
+    xc = b.x_at(y)
+    xa, xb = int(max(0, xc - pad)), int(min(W, xc + pad + 1))
+    prof = grey[max(0, yi - 1): yi + 2, xa:xb].astype(np.float32).mean(axis=0)
+    c = int(round(b.x_at(y))) - xa
+    if not 0 < c < len(prof) - 1:
+        return None
+    inner = float(prof[max(0, c - 1): c + 2].min())
+    left, right = prof[:c], prof[c:]
+    if len(left) < 2 or len(right) < 2:
+        return None
+    lv = 0.5 * (inner + float(left.max()))
+    rv = 0.5 * (inner + float(right.max()))
+    xl = _crossing(prof, c, -1, lv)
+    xr = _crossing(prof, c, +1, rv)
+    if xl is None or xr is None:
+        return None
+    return xa + xl, xa + xr
+
+
+def _crossing(prof: np.ndarray, start: int, step: int, level: float) -> float | None:
+    """Walk from ``start`` until the profile rises through ``level``; interpolate the position."""
+    i = start
+    while 0 <= i + step < len(prof):
+        a, b = prof[i], prof[i + step]
+        if a < level <= b:
+            f = (level - a) / (b - a)
+            return i + step * f + 0.5  # +0.5: pixel centres to edge coordinates
+        i += step
+    return None
+
+
+def _fit_homography(grey: np.ndarray, row: _KeyRow) -> np.ndarray | None:
+    """Homography from provisional rectified coordinates to the image, from black-key edges.
+
+    Provisional rectified ``y`` puts the back edge at 0 and the black-key ends
+    at BLACK_LENGTH; the true front edge is found later.
+    """
+    src, dst = [], []
+    for b, k in zip(row.blobs, row.index):
+        c = 7.0 * (k // 5) + _BLACK_CENTRES[k % 5]
+        ul, ur = c - 7.0 / 24.0, c + 7.0 / 24.0
+        for f in (0.25, 0.8):
+            y = b.y0 + f * b.h
+            e = _edge_crossings(grey, b, y)
+            if e is None:
+                continue
+            v = f * _PROVISIONAL_BLACK
+            src += [[ul, v], [ur, v]]
+            dst += [[e[0], y], [e[1], y]]
+    if len(src) < 8:
+        return None
+    src_a = np.array(src, np.float64)
+    dst_a = np.array(dst, np.float64)
+    hmat, mask = cv2.findHomography(src_a, dst_a, cv2.RANSAC, max(1.5, 0.1 * np.median([b.w for b in row.blobs])))
+    if hmat is None:
+        return None
+    inl = mask.ravel().astype(bool)
+    if inl.sum() >= 8:
+        hmat, _ = cv2.findHomography(src_a[inl], dst_a[inl], 0)
+    return hmat
+
+
+# ---------------------------------------------------------- rectified image
+
+
+@dataclass(frozen=True)
+class _Rectified:
+    """The grey image resampled in provisional rectified coordinates."""
+
+    img: np.ndarray  # float32
+    valid: np.ndarray  # bool: sample inside the frame
+    u0: float
+    v0: float
+
+    def col(self, u: float) -> int:
+        return int(round((u - self.u0) * _SX))
+
+    def row(self, v: float) -> int:
+        return int(round((v - self.v0) * _SY))
+
+    def patch(self, u_a: float, u_b: float, v_a: float, v_b: float) -> tuple[np.ndarray, np.ndarray]:
+        ca, cb = max(0, self.col(u_a)), min(self.img.shape[1], self.col(u_b))
+        ra, rb = max(0, self.row(v_a)), min(self.img.shape[0], self.row(v_b))
+        return self.img[ra:rb, ca:cb], self.valid[ra:rb, ca:cb]
+
+
+def _rectify(grey: np.ndarray, hmat: np.ndarray, u_range: tuple[float, float], v_range: tuple[float, float]) -> _Rectified:
+    """Sample the image on a regular rectified grid (for profiles along and across keys)."""
+    u0, u1 = u_range
+    v0, v1 = v_range
+    wpx = int(np.ceil((u1 - u0) * _SX))
+    hpx = int(np.ceil((v1 - v0) * _SY))
+    scale = np.array([[1.0 / _SX, 0, u0], [0, 1.0 / _SY, v0], [0, 0, 1]])
+    m = hmat @ scale  # rectified-grid pixel -> image pixel
+    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+    img = cv2.warpPerspective(grey.astype(np.float32), m, (wpx, hpx), flags=flags, borderValue=-1.0)
+    return _Rectified(img, img >= 0, u0, v0)
+
+
+def _refine_back(rect: _Rectified, row: _KeyRow) -> float:
+    """Back edge: where the narrow white strips between black keys start (dark -> bright)."""
+    us = _white_back_centres(row)
+    prof = _median_profile(rect, us, -0.25, 0.25)
+    if prof is None:
+        return 0.0
+    d = np.diff(prof)
+    k = int(np.argmax(d))
+    if d[k] < 0.1 * np.max(prof):
+        return 0.0
+    return -0.25 + (k + 1.0) / _SY
+
+
+def _refine_front(rect: _Rectified, row: _KeyRow, back: float) -> float:
+    """Front edge: the strongest bright -> dark step below the black keys along white-key centres."""
+    lo, hi = int(np.floor(row.u_centre.min())), int(np.ceil(row.u_centre.max()))
+    us = [j + 0.5 for j in range(lo, hi)]
+    bl = _PROVISIONAL_BLACK - back
+    v_a, v_b = back + bl * 1.2, back + bl * 2.2
+    prof = _median_profile(rect, us, v_a, v_b)
+    if prof is None:
+        return back + bl / 0.63
+    sm = np.convolve(prof, np.ones(3) / 3, mode="same")
+    d = sm[2:] - sm[:-2]
+    d[:3] = 0  # skip the start, where smoothing sees outside the range
+    k = int(np.argmin(d)) + 1
+    return v_a + k / _SY
+
+
+def _white_back_centres(row: _KeyRow) -> list[float]:
+    """Rectified x of the white strips between adjacent detected black keys (at the back)."""
+    us = []
+    idx = row.index
+    for a, b in zip(idx[:-1], idx[1:]):
+        if b == a + 1:
+            ca = 7.0 * (a // 5) + _BLACK_CENTRES[a % 5]
+            cb = 7.0 * (b // 5) + _BLACK_CENTRES[b % 5]
+            mid = 0.5 * (ca + cb)
+            if cb - ca < 1.5:  # strip between two keys of a group: one white key wide
+                us.append(mid)
+            else:  # E|F or B|C: two strips
+                us += [mid - 0.45, mid + 0.45]
+    return us
+
+
+def _median_profile(rect: _Rectified, us: list[float], v_a: float, v_b: float) -> np.ndarray | None:
+    """Median over narrow columns at ``us`` of the rectified image between rows v_a..v_b."""
+    ra, rb = rect.row(v_a), rect.row(v_b)
+    if ra < 0 or rb > rect.img.shape[0] or rb - ra < 5:
+        return None
+    cols = []
+    for u in us:
+        c = rect.col(u)
+        if 1 <= c < rect.img.shape[1] - 1:
+            seg = rect.img[ra:rb, c - 1: c + 2].mean(axis=1)
+            if rect.valid[ra:rb, c - 1: c + 2].all():
+                cols.append(seg)
+    if len(cols) < 3:
+        return None
+    return np.median(np.array(cols), axis=0)
+
+
+# ----------------------------------------------------------------- extent
+
+
+def _key_brightness(rect: _Rectified, j: int, back: float, front: float) -> tuple[float, float]:
+    """(median brightness, visible fraction) of white key ``j``'s front part."""
+    ln = front - back
+    p, v = rect.patch(j + 0.2, j + 0.8, back + 0.72 * ln, back + 0.95 * ln)
+    if p.size == 0:
+        return 0.0, 0.0
+    vis = float(v.mean())
+    return (float(np.median(p[v])) if v.any() else 0.0), vis
+
+
+def _black_present(rect: _Rectified, k: int, back: float, black_end: float, white_ref: float) -> bool:
+    """Whether black key ``k`` (octave*5 + class) is dark where the pattern puts it."""
+    c = 7.0 * (k // 5) + _BLACK_CENTRES[k % 5]
+    bl = black_end - back
+    p, v = rect.patch(c - 0.15, c + 0.15, back + 0.15 * bl, back + 0.7 * bl)
+    if not v.any():
+        return False
+    return float(np.median(p[v])) < 0.55 * white_ref
+
+
+def _black_between(j: int) -> int | None:
+    """Index of the black key at the boundary between white keys j-1 and j, if there is one."""
+    pc = j % 7  # white key j's class (0 = C)
+    if pc in (0, 3):  # C and F have no black key on their left
+        return None
+    octave = j // 7
+    cls = {1: 0, 2: 1, 4: 2, 5: 3, 6: 4}[pc]
+    return octave * 5 + cls
+
+
+@dataclass(frozen=True)
+class _Extent:
+    """White-key boundaries of the keyboard (pattern units) and whether each end is the frame's."""
+
+    left: int
+    right: int
+    left_cut: bool
+    right_cut: bool
+
+
+def _find_extent(rect: _Rectified, row: _KeyRow, back: float, front: float, black_end: float) -> _Extent:
+    """Follow white keys outwards from the black-key row until the keyboard ends or the frame does."""
+    lo = int(np.floor(row.u_centre.min()))
+    hi = int(np.ceil(row.u_centre.max()))
+    inner = [_key_brightness(rect, j, back, front)[0] for j in range(lo, hi)]
+    ref = float(np.median(inner))
+    left, right = lo, hi
+    left_cut = right_cut = False
+    while True:  # candidate key left - 1
+        j = left - 1
+        bright, vis = _key_brightness(rect, j, back, front)
+        if vis < 0.5:
+            left_cut = vis > 0.0 or _outside(rect, j)
+            break
+        bk = _black_between(left)
+        if bright < 0.6 * ref or (bk is not None and not _black_present(rect, bk, back, black_end, ref)):
+            break
+        left = j
+        if vis < 0.99:
+            left_cut = True
+            break
+    while True:  # candidate key right
+        j = right
+        bright, vis = _key_brightness(rect, j, back, front)
+        if vis < 0.5:
+            right_cut = vis > 0.0 or _outside(rect, j)
+            break
+        bk = _black_between(j)
+        if bright < 0.6 * ref or (bk is not None and not _black_present(rect, bk, back, black_end, ref)):
+            break
+        right = j + 1
+        if vis < 0.99:
+            right_cut = True
+            break
+    return _Extent(left, right, left_cut, right_cut)
+
+
+def _outside(rect: _Rectified, j: int) -> bool:
+    """True when white key ``j`` lies beyond the frame (or the sampled grid)."""
+    c = rect.col(j + 0.5)
+    return c < 0 or c >= rect.img.shape[1] or not rect.valid[:, c].any()
+
+
+# ------------------------------------------------------------------ naming
+
+
+def _white_pitch(j: int, octave_shift: int) -> int:
+    """MIDI pitch of white key ``j`` (pattern units, C at multiples of 7) for an octave shift."""
+    return 12 * (j // 7 + octave_shift) + int(_WHITE_SEMITONE[j % 7])
+
+
+def _choose_layout(ext: _Extent, pitch_range: tuple[int, int] | None) -> KeyboardLayout:
+    """Name the keys: standard instrument sizes when both ends are seen, else the piece's range."""
+    n_white = ext.right - ext.left
+
+    def layout(shift: int) -> KeyboardLayout:
+        lo = _white_pitch(ext.left, shift)
+        hi = _white_pitch(ext.right - 1, shift)
+        return KeyboardLayout(lo, hi - lo + 1)
+
+    base = -(ext.left // 7)
+    cands = []
+    for s in range(base - 2, base + 12):
+        c = layout(s)
+        if 0 <= c.lowest_pitch and c.highest_pitch <= 127:
+            cands.append(c)
+    if not ext.left_cut and not ext.right_cut:
+        for c in cands:
+            if STANDARD_LOWEST.get(c.n_keys) == c.lowest_pitch:
+                return c
+    if pitch_range is not None:
+        pmin, pmax = pitch_range
+
+        def fit(c: KeyboardLayout) -> tuple[float, float]:
+            cover = min(pmax, c.highest_pitch) - max(pmin, c.lowest_pitch)
+            centre = abs(0.5 * (c.lowest_pitch + c.highest_pitch) - 0.5 * (pmin + pmax))
+            return (cover, -centre)
+
+        return max(cands, key=fit)
+    if not ext.left_cut:
+        for c in cands:  # a seen left end: A0 (88 keys), E1 (76 keys)
+            if c.lowest_pitch in (21, 28) and n_white <= 52:
+                return c
+    return min(cands, key=lambda c: abs(0.5 * (c.lowest_pitch + c.highest_pitch) - 64.5))
+
+
+# ------------------------------------------------------------------ public
+
+
+def detect_keyboard(frames: list[np.ndarray], pitch_range: tuple[int, int] | None = None) -> KeyboardGeometry:
+    """Find the keyboard in frames of one video (fixed camera) and name its keys."""
+    n = len(frames)
+    grey = combine_frames(frames)
+    row = _find_key_row(grey)
+    if row is None:
+        raise NoKeyboardError(f"no keyboard found in {n} sampled frames")
+    hmat = _fit_homography(grey, row)
+    if hmat is None:
+        raise NoKeyboardError(f"no keyboard found in {n} sampled frames")
+    umin, umax = float(row.u_centre.min()), float(row.u_centre.max())
+    span = umax - umin
+    rect = _rectify(grey, hmat, (umin - span - 10, umax + span + 10), (-0.4, 2.0))
+    back = _refine_back(rect, row)
+    front = _refine_front(rect, row, back)
+    ext = _find_extent(rect, row, back, front, _PROVISIONAL_BLACK)
+    if ext.right - ext.left < 3:
+        raise NoKeyboardError(f"no keyboard found in {n} sampled frames")
+    if not _looks_like_keys(rect, row, back, front):
+        raise NoKeyboardError(f"no keyboard found in {n} sampled frames")
+    layout = _choose_layout(ext, pitch_range)
+    quad = np.array([[ext.left, back], [ext.right, back], [ext.right, front], [ext.left, front]], np.float64)
+    corners = cv2.perspectiveTransform(quad[None], hmat)[0]
+    return KeyboardGeometry(corners, layout)
+
+
+def _looks_like_keys(rect: _Rectified, row: _KeyRow, back: float, front: float) -> bool:
+    """White keys must be clearly brighter than the black keys between them."""
+    lo, hi = int(np.floor(row.u_centre.min())), int(np.ceil(row.u_centre.max()))
+    white = np.median([_key_brightness(rect, j, back, front)[0] for j in range(lo, hi)])
+    bl = _PROVISIONAL_BLACK - back
+    dark = []
+    for k in row.index:
+        c = 7.0 * (k // 5) + _BLACK_CENTRES[k % 5]
+        p, v = rect.patch(c - 0.12, c + 0.12, back + 0.2 * bl, back + 0.7 * bl)
+        if v.any():
+            dark.append(float(np.median(p[v])))
+    return bool(dark) and white > 40 and float(np.median(dark)) < 0.6 * white
+
+
+def detect_keyboard_in_video(path: Path, n_frames: int = 24, seed: int = 0,
+                             pitch_range: tuple[int, int] | None = None) -> KeyboardGeometry:
+    """Detect the keyboard on ``n_frames`` seeded random frames of a video."""
+    info = probe(Path(path))
+    idx = sample_frame_indices(info.n_frames, n_frames, seed)
+    frames = list(read_frames(Path(path), idx).values())
+    return detect_keyboard(frames, pitch_range)
+
+
+def draw_keyboard(image: np.ndarray, geometry: KeyboardGeometry) -> np.ndarray:
+    """Debug image: the quad, every key outline, and the name of each C."""
+    from apfd.keyboard_debug import draw
+
+    return draw(image, geometry)

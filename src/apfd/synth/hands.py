@@ -1,0 +1,454 @@
+"""Articulated, shaded hands seen from above, and where their fingers are when.
+
+Two parts. ``FingerPlan`` turns one hand's notes into fingertip trajectories in
+rectified keyboard units: at every onset the playing finger's tip is on its
+key, the others rest about a white key apart, and between note groups the
+fingers glide with eased motion. ``solve_skeleton`` places a palm, wrist and
+joints behind given fingertips (MediaPipe's 21-landmark layout) and
+``draw_hand`` paints forearm, palm and tapered finger segments with outline,
+highlight, knuckles and nails - enough for MediaPipe's palm detector and
+landmark model to see a hand where the skeleton is.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from apfd.keys import BLACK_LENGTH, KeyboardLayout, is_black
+from apfd.synth.score import Note
+
+# MediaPipe landmark indices
+WRIST = 0
+THUMB = (1, 2, 3, 4)
+FINGERS = ((5, 6, 7, 8), (9, 10, 11, 12), (13, 14, 15, 16), (17, 18, 19, 20))
+TIPS = (4, 8, 12, 16, 20)
+
+#: Resting tip depth (rectified y) per finger 1..5 when the hand plays white keys.
+REST_Y = np.array([0.88, 0.79, 0.76, 0.78, 0.83])
+#: How far a released finger hovers toward the front (rectified y).
+LIFT_Y = 0.035
+
+
+@dataclass(frozen=True)
+class HandShape:
+    """Proportions of a hand in white-key widths (a white key is ~23.5 mm).
+
+    Offsets are (u, v): u along the hand toward the fingertips, v across it
+    toward the little finger. Defaults are an adult hand (~80 mm palm width,
+    ~185 mm wrist to middle fingertip).
+    """
+
+    scale: float = 1.0
+    #: thumb CMC and the MCP knuckles of fingers 2-5
+    cmc: tuple[float, float] = (0.75, -1.05)
+    mcp: tuple[tuple[float, float], ...] = ((3.75, -1.22), (3.95, -0.41), (3.75, 0.42), (3.35, 1.18))
+    #: straight length MCP -> tip of fingers 2-5, and thumb CMC->MCP->IP->tip
+    length: tuple[float, ...] = (3.3, 3.65, 3.45, 2.75)
+    thumb_segments: tuple[float, float, float] = (1.55, 1.35, 1.15)
+    #: finger radius at the knuckle and at the tip
+    radius: tuple[tuple[float, float], ...] = ((0.47, 0.38), (0.42, 0.35), (0.43, 0.35), (0.41, 0.34),
+                                               (0.37, 0.30))
+    wrist_half_width: float = 1.35
+    forearm_half_width: float = 1.75
+
+    def natural_tip(self, finger: int) -> np.ndarray:
+        """Where a relaxed, curved finger's tip lies in (u, v) on the keys."""
+        if finger == 1:
+            return np.array([3.05, -2.35])
+        u, v = self.mcp[finger - 2]
+        spread = (-0.2, -0.05, 0.1, 0.3)[finger - 2]
+        return np.array([u + 0.74 * self.length[finger - 2], v + spread])
+
+
+@dataclass(frozen=True)
+class Skin:
+    """Skin and sleeve colours (BGR)."""
+
+    base: tuple[int, int, int]
+    sleeve: tuple[int, int, int]
+
+    def shade(self, k: float) -> tuple[int, int, int]:
+        return tuple(int(np.clip(c * k, 0, 255)) for c in self.base)  # type: ignore[return-value]
+
+    def toward(self, target: Sequence[float], a: float) -> tuple[int, int, int]:
+        return tuple(int(np.clip(c + a * (t - c), 0, 255)) for c, t in zip(self.base, target))  # type: ignore[return-value]
+
+
+SKINS = ((150, 178, 228), (128, 160, 212), (104, 140, 190), (86, 118, 166), (64, 90, 136))
+SLEEVES = ((60, 40, 30), (40, 40, 40), (90, 70, 50), (40, 50, 110), (120, 110, 100))
+
+
+def random_skin(rng: np.random.Generator) -> Skin:
+    return Skin(SKINS[int(rng.integers(len(SKINS)))], SLEEVES[int(rng.integers(len(SLEEVES)))])
+
+
+# ------------------------------------------------------------------ trajectories
+
+
+@dataclass
+class _Group:
+    t: float
+    pos: np.ndarray  # (5, 2) rectified tip positions of fingers 1..5
+
+
+@dataclass
+class FingerPlan:
+    """Fingertip trajectories of one hand, in rectified keyboard units over time.
+
+    ``notes`` are in *video* time. ``home`` is where the hand waits when it
+    has nothing to play (rectified x of finger 1).
+    """
+
+    hand: str
+    notes: list[Note]
+    layout: KeyboardLayout
+    home: float
+    seed: int = 0
+    groups: list[_Group] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.direction = 1.0 if self.hand == "R" else -1.0
+        rng = np.random.default_rng([self.seed, 0x4A4D, ord(self.hand)])
+        self._targets = {id(n): self._target(n, rng) for n in self.notes}
+        self.groups = self._build_groups()
+        self._t = np.array([g.t for g in self.groups])
+        self._press = [(n.onset, n.offset, n.finger) for n in self.notes]
+
+    def target(self, note: Note) -> np.ndarray:
+        """The rectified point the finger touches for this note."""
+        return self._targets[id(note)]
+
+    def _target(self, n: Note, rng: np.random.Generator) -> np.ndarray:
+        x0, x1 = self.layout.x_range(n.pitch)
+        w = x1 - x0
+        if is_black(n.pitch):
+            x = 0.5 * (x0 + x1) + rng.uniform(-0.12, 0.12) * w
+            y = rng.uniform(0.36, 0.5) * BLACK_LENGTH / 0.63 + (0.05 if n.finger == 1 else 0.0)
+            y = min(y, BLACK_LENGTH - 0.08)
+        else:
+            x = 0.5 * (x0 + x1) + rng.uniform(-0.14, 0.14) * w
+            y = float(np.clip(REST_Y[n.finger - 1] + rng.uniform(-0.05, 0.05), BLACK_LENGTH + 0.06, 0.95))
+        return np.array([x, y])
+
+    def _natural(self, anchors: dict[int, np.ndarray]) -> np.ndarray:
+        """All five tips given some fixed ones: free fingers at natural spacing."""
+        pos = np.zeros((5, 2))
+        fixed = sorted(anchors)
+        depth = float(np.mean([anchors[f][1] - REST_Y[f - 1] for f in fixed]))
+        depth = 0.6 * min(depth, 0.05)  # free fingers follow a reach to the black keys part-way
+        for f in range(1, 6):
+            if f in anchors:
+                pos[f - 1] = anchors[f]
+                continue
+            below = [c for c in fixed if c < f]
+            above = [c for c in fixed if c > f]
+            if below and above:
+                a, b = below[-1], above[0]
+                w = (f - a) / (b - a)
+                x = (1 - w) * anchors[a][0] + w * anchors[b][0]
+            else:
+                c = below[-1] if below else above[0]
+                gap = 1.0 if 1 not in (c, f) else 1.25  # the thumb sits a little apart
+                x = anchors[c][0] + self.direction * (f - c) * gap
+            pos[f - 1] = (x, max(REST_Y[f - 1] + depth, 0.45))
+        return pos
+
+    def _build_groups(self) -> list[_Group]:
+        if not self.notes:
+            anchor = {1: np.array([self.home, REST_Y[0]])}
+            return [_Group(0.0, self._natural(anchor))]
+        onsets = sorted({round(n.onset, 4) for n in self.notes})
+        groups: list[_Group] = []
+        for t in onsets:
+            anchors: dict[int, np.ndarray] = {}
+            for n in self.notes:
+                if abs(n.onset - t) < 1e-3:
+                    anchors[n.finger] = self.target(n)
+            held = {n.finger: self.target(n) for n in self.notes
+                    if n.onset < t - 1e-3 and n.offset > t + 0.02 and n.finger not in anchors}
+            merged = {**held, **anchors}
+            if self._ordered(merged):
+                anchors = merged
+            groups.append(_Group(t, self._natural(anchors)))
+        return groups
+
+    def _ordered(self, anchors: dict[int, np.ndarray]) -> bool:
+        fs = sorted(anchors)
+        xs = [anchors[f][0] * self.direction for f in fs]
+        return all(b - a > 0.4 for a, b in zip(xs, xs[1:]))
+
+    def tips(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(5, 2) rectified tip positions and (5,) press amounts at time ``t``."""
+        press = self.press(t)
+        k = int(np.searchsorted(self._t, t, side="right")) - 1
+        if k < 0:
+            pos = self.groups[0].pos.copy()
+        elif k >= len(self.groups) - 1:
+            pos = self.groups[-1].pos.copy()
+        else:
+            g0, g1 = self.groups[k], self.groups[k + 1]
+            dt = g1.t - g0.t
+            start = g0.t + min(0.3 * dt, 0.15)
+            end = g1.t - min(0.2 * dt, 0.05)
+            s = np.clip((t - start) / max(end - start, 1e-6), 0.0, 1.0)
+            s = s * s * (3 - 2 * s)
+            pos = (1 - s) * g0.pos + s * g1.pos
+        pos[:, 1] += (1.0 - press) * LIFT_Y
+        return pos, press
+
+    def press(self, t: float) -> np.ndarray:
+        """How far each finger is down (1 while its key sounds, eased ramps)."""
+        out = np.zeros(5)
+        for on, off, f in self._press:
+            if t < on - 0.06 or t > off + 0.06:
+                continue
+            if t < on:
+                v = 1.0 - (on - t) / 0.06
+            elif t <= off:
+                v = 1.0
+            else:
+                v = 1.0 - (t - off) / 0.06
+            out[f - 1] = max(out[f - 1], v)
+        return out
+
+
+# ---------------------------------------------------------------------- skeleton
+
+
+@dataclass
+class Skeleton:
+    """A posed hand in pixels: 21 MediaPipe landmarks, radii, and its forearm."""
+
+    joints: np.ndarray  # (21, 2)
+    radii: np.ndarray  # (21,)
+    elbow: np.ndarray  # (2,)
+    wrist_half_width: float
+    forearm_half_width: float
+    side: str  # 'L' | 'R'
+
+    def mapped(self, fn: Callable[[np.ndarray], np.ndarray]) -> "Skeleton":
+        """The same skeleton through a point map (e.g. the camera homography).
+
+        Radii scale with the map's local size change at the wrist.
+        """
+        pts = np.vstack([self.joints, self.elbow[None]])
+        out = fn(pts)
+        w = self.joints[WRIST]
+        probe = fn(np.array([w, w + (1.0, 0.0), w + (0.0, 1.0)]))
+        jac = np.stack([probe[1] - probe[0], probe[2] - probe[0]], axis=1)
+        s = float(np.sqrt(abs(np.linalg.det(jac))))
+        return Skeleton(out[:21], self.radii * s, out[21], self.wrist_half_width * s,
+                        self.forearm_half_width * s, self.side)
+
+
+def _rot(u: np.ndarray, side: str) -> np.ndarray:
+    """2x2 matrix taking (u, v) hand coordinates to image offsets."""
+    v = np.array([-u[1], u[0]]) if side == "R" else np.array([u[1], -u[0]])
+    return np.stack([u, v], axis=1)
+
+
+def solve_skeleton(tips_px: np.ndarray, press: np.ndarray, side: str, shape: HandShape,
+                   key_w: float, shoulder: np.ndarray) -> Skeleton:
+    """Place wrist, palm and joints behind five fingertips (pixels).
+
+    The wrist is the least-squares fit of a relaxed hand to the tips, pulled
+    along until every finger can reach; the hand turns toward its shoulder.
+    Joints lie between knuckle and tip with the bend of a curved finger seen
+    from above (a more curled finger shows a longer first segment).
+    """
+    k = key_w * shape.scale
+    nat = np.array([shape.natural_tip(f) for f in range(1, 6)]) * k
+    weights = np.array([0.5, 1.0, 1.2, 1.0, 0.8]) * (1.0 + press)
+    u = np.array([0.0, -1.0])
+    wrist = np.zeros(2)
+    for _ in range(3):
+        r = _rot(u, side)
+        wrist = np.average(tips_px - nat @ r.T, axis=0, weights=weights)
+        fore = wrist - shoulder
+        fore = fore / (np.linalg.norm(fore) + 1e-9)
+        u = 0.55 * fore + 0.45 * np.array([0.0, -1.0])
+        u = u / np.linalg.norm(u)
+    r = _rot(u, side)
+    for _ in range(4):  # let every finger reach its tip
+        bases = [shape.cmc] + list(shape.mcp)
+        reach = [sum(shape.thumb_segments)] + list(shape.length)
+        moved = False
+        for f in range(5):
+            base = wrist + r @ (np.array(bases[f]) * k)
+            d = tips_px[f] - base
+            dist = float(np.linalg.norm(d))
+            limit = 0.96 * reach[f] * k
+            if dist > limit:
+                wrist = wrist + d / dist * (dist - limit) * 0.8
+                moved = True
+        if not moved:
+            break
+    joints = np.zeros((21, 2))
+    radii = np.zeros(21)
+    joints[WRIST] = wrist
+    radii[WRIST] = shape.wrist_half_width * k
+    # thumb: CMC -> MCP -> IP -> tip, bowed away from the palm
+    cmc = wrist + r @ (np.array(shape.cmc) * k)
+    tip = tips_px[0]
+    seg = np.array(shape.thumb_segments) * k
+    chord = tip - cmc
+    dist = float(np.linalg.norm(chord)) + 1e-9
+    out = r @ np.array([0.0, -1.0])  # away from the palm (toward the thumb side)
+    slack = max(0.0, seg.sum() - dist)
+    bow = out * min(slack * 0.5, 0.9 * k) + out * 0.25 * k
+    mcp = cmc + chord * 0.4 + bow
+    ip = cmc + chord * 0.72 + bow * 0.55
+    joints[list(THUMB)] = [cmc, mcp, ip, tip]
+    r0, r1 = shape.radius[0]
+    radii[list(THUMB)] = [r0 * 1.35 * k, r0 * k, 0.5 * (r0 + r1) * k, r1 * k]
+    for i, (idx, base_uv, length) in enumerate(zip(FINGERS, shape.mcp, shape.length)):
+        base = wrist + r @ (np.array(base_uv) * k)
+        tip = tips_px[i + 1]
+        d = tip - base
+        dist = float(np.linalg.norm(d))
+        curl = float(np.clip(1.0 - dist / (length * k), 0.0, 0.6))
+        fp, fd = 0.47 + 0.15 * curl, 0.76 + 0.1 * curl
+        joints[list(idx)] = [base, base + d * fp, base + d * fd, tip]
+        rb, rt = shape.radius[i + 1]
+        radii[list(idx)] = [rb * k, (0.62 * rb + 0.38 * rt) * k, (0.3 * rb + 0.7 * rt) * k, rt * k]
+    elbow = _elbow(wrist, shoulder, k)
+    return Skeleton(joints, radii, elbow, shape.wrist_half_width * k, shape.forearm_half_width * k, side)
+
+
+def _elbow(wrist: np.ndarray, shoulder: np.ndarray, k: float) -> np.ndarray:
+    """A point ~11 key widths (a forearm) from the wrist toward the shoulder."""
+    d = shoulder - wrist
+    return wrist + d / (np.linalg.norm(d) + 1e-9) * 12.0 * k
+
+
+# ----------------------------------------------------------------------- drawing
+
+_SHIFT = 4
+_ONE = 1 << _SHIFT
+
+
+def _p(pt: np.ndarray) -> tuple[int, int]:
+    return int(round(pt[0] * _ONE)), int(round(pt[1] * _ONE))
+
+
+def _capsule(img: np.ndarray, a: np.ndarray, b: np.ndarray, ra: float, rb: float,
+             colour: tuple[int, int, int]) -> None:
+    """Filled tapered segment: two discs joined by their tangent quad."""
+    d = b - a
+    n = np.array([-d[1], d[0]]) / (np.linalg.norm(d) + 1e-9)
+    quad = np.array([a + n * ra, b + n * rb, b - n * rb, a - n * ra])
+    cv2.fillConvexPoly(img, np.round(quad * _ONE).astype(np.int32), colour, cv2.LINE_AA, _SHIFT)
+    for c, r in ((a, ra), (b, rb)):
+        if r > 0.3:
+            cv2.circle(img, _p(c), int(round(r * _ONE)), colour, -1, cv2.LINE_AA, _SHIFT)
+
+
+def _poly(img: np.ndarray, pts: np.ndarray, colour: tuple[int, int, int]) -> None:
+    cv2.fillPoly(img, [np.round(pts * _ONE).astype(np.int32)], colour, cv2.LINE_AA, _SHIFT)
+
+
+def _palm_outline(s: Skeleton, grow: float) -> np.ndarray:
+    """Palm polygon: wrist edge, little-finger edge, knuckles, index/thumb web."""
+    j, r = s.joints, s.radii
+    wrist = j[WRIST]
+    across = j[17] - j[5]
+    across = across / (np.linalg.norm(across) + 1e-9)
+    along = 0.5 * (j[9] + j[13]) - wrist
+    along = along / (np.linalg.norm(along) + 1e-9)
+    hw = s.wrist_half_width + grow
+    pts = [
+        wrist - across * hw * 0.95,  # thumb side of the wrist
+        wrist + across * hw,
+        j[17] + across * (r[17] + grow) - along * r[17] * 1.6,
+        j[17] + across * (r[17] + grow) * 0.8 + along * r[17] * 0.3,
+        j[13] + along * (r[13] * 0.7 + grow),
+        j[9] + along * (r[9] * 0.8 + grow),
+        j[5] + along * (r[5] * 0.6 + grow) - across * r[5] * 0.4,
+        j[5] - across * (r[5] + grow),
+        0.55 * j[5] + 0.45 * j[2] - across * grow,
+        j[1] - across * (r[1] * 0.6 + grow),
+    ]
+    return np.array(pts)
+
+
+def _finger_chain(s: Skeleton) -> list[tuple[int, int]]:
+    return [(1, 2), (2, 3), (3, 4)] + [(a, b) for idx in FINGERS for a, b in zip(idx, idx[1:])]
+
+
+def hand_silhouette(mask: np.ndarray, s: Skeleton, value: int = 255, grow: float = 0.0) -> None:
+    """Draw the hand and forearm as one flat shape (for shadows and tests)."""
+    _forearm(mask, s, (value, value, value) if mask.ndim == 3 else value, grow)  # type: ignore[arg-type]
+    col = (value, value, value) if mask.ndim == 3 else value
+    _poly(mask, _palm_outline(s, grow), col)  # type: ignore[arg-type]
+    for a, b in _finger_chain(s):
+        _capsule(mask, s.joints[a], s.joints[b], s.radii[a] + grow, s.radii[b] + grow, col)  # type: ignore[arg-type]
+
+
+def _forearm(img: np.ndarray, s: Skeleton, colour: tuple[int, int, int], grow: float) -> None:
+    w, e = s.joints[WRIST], s.elbow
+    _capsule(img, w, e, s.wrist_half_width * 0.92 + grow, s.forearm_half_width + grow, colour)
+
+
+def draw_hand(img: np.ndarray, s: Skeleton, skin: Skin, press: np.ndarray | None = None) -> None:
+    """Paint one hand: sleeve and forearm, thumb, palm, fingers, then detail.
+
+    Each part is drawn as a dark outline, the skin tone, and a lighter ridge
+    along its top, so the shape reads as rounded under top light.
+    """
+    press = np.zeros(5) if press is None else press
+    j, r = s.joints, s.radii
+    outline = skin.shade(0.62)
+    body = skin.base
+    light = skin.toward((255, 255, 255), 0.22)
+    # forearm, ending in a sleeve
+    w, e = j[WRIST], s.elbow
+    cuff = w + (e - w) * 0.5
+    _capsule(img, w, e, s.wrist_half_width * 0.92 + 1.2, s.forearm_half_width + 1.2, outline)
+    _capsule(img, w, e, s.wrist_half_width * 0.92, s.forearm_half_width, skin.shade(0.9))
+    _capsule(img, w + (e - w) * 0.12, cuff, s.wrist_half_width * 0.3, s.forearm_half_width * 0.35,
+             skin.shade(0.98))
+    _capsule(img, cuff, e + (e - w) * 0.6, s.forearm_half_width * 1.18, s.forearm_half_width * 1.4, skin.sleeve)
+    # thumb below the palm
+    chain_thumb = [(1, 2), (2, 3), (3, 4)]
+    chain_fingers = [(a, b) for idx in FINGERS for a, b in zip(idx, idx[1:])]
+    for a, b in chain_thumb:
+        _capsule(img, j[a], j[b], r[a] + 1.2, r[b] + 1.2, outline)
+    for a, b in chain_thumb:
+        _capsule(img, j[a], j[b], r[a], r[b], body)
+    # palm
+    _poly(img, _palm_outline(s, 1.2), outline)
+    _poly(img, _palm_outline(s, 0.0), body)
+    # fingers: outline of all first, then bodies, so neighbours touch cleanly
+    for a, b in chain_fingers:
+        _capsule(img, j[a], j[b], r[a] + 1.2, r[b] + 1.2, outline)
+    for i, (a, b) in enumerate(chain_fingers):
+        k = 1.0 - 0.05 * press[1 + i // 3]
+        _capsule(img, j[a], j[b], r[a], r[b], skin.shade(k))
+    # ridges (top light) and tendons over the back of the hand
+    for a, b in chain_thumb + chain_fingers:
+        _capsule(img, j[a], j[b], r[a] * 0.38, r[b] * 0.32, light)
+    for idx in FINGERS:
+        _capsule(img, 0.7 * j[WRIST] + 0.3 * j[idx[0]], j[idx[0]], r[idx[0]] * 0.16, r[idx[0]] * 0.22,
+                 skin.toward((255, 255, 255), 0.1))
+    # knuckles, joint creases and nails
+    crease = skin.shade(0.78)
+    for idx in FINGERS:
+        mcp, pip, dip, tip = (j[i] for i in idx)
+        cv2.circle(img, _p(mcp), int(r[idx[0]] * 0.55 * _ONE), skin.toward((255, 255, 255), 0.3),
+                   -1, cv2.LINE_AA, _SHIFT)
+        for jt, nxt, rad in ((pip, dip, r[idx[1]]), (dip, tip, r[idx[2]])):
+            d = nxt - jt
+            n = np.array([-d[1], d[0]]) / (np.linalg.norm(d) + 1e-9)
+            cv2.line(img, _p(jt - n * rad * 0.6), _p(jt + n * rad * 0.6), crease, 1, cv2.LINE_AA, _SHIFT)
+    nail = skin.toward((200, 210, 245), 0.55)
+    for a, b in ((3, 4), (7, 8), (11, 12), (15, 16), (19, 20)):
+        d = j[b] - j[a]
+        ln = float(np.linalg.norm(d)) + 1e-9
+        c = j[b] - d / ln * r[b] * 0.45
+        ang = float(np.degrees(np.arctan2(d[1], d[0])))
+        axes = (max(1, int(r[b] * 0.8 * _ONE)), max(1, int(r[b] * 0.58 * _ONE)))
+        cv2.ellipse(img, _p(c), axes, ang, 0, 360, nail, -1, cv2.LINE_AA, _SHIFT)

@@ -1,0 +1,454 @@
+"""Keyboard, camera, frames and the H.264 file of a synthetic performance.
+
+Everything is drawn in image pixels through one homography: the keyboard
+from ``KeyboardGeometry.key_polygons`` of the camera's corners (so the truth
+and the picture agree exactly), and the hands, posed in a square-on
+"canonical" view, mapped by the same camera. The static keyboard (and a
+copy with every key pressed) is rendered once; a frame is a copy, the
+pressed keys pasted in, hand shadows, the hands, then lighting, blur and
+noise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from apfd.keys import BLACK_LENGTH, KeyboardGeometry, KeyboardLayout, is_black
+from apfd.synth.hands import FingerPlan, HandShape, Skeleton, Skin, draw_hand, hand_silhouette, \
+    random_skin, solve_skeleton
+from apfd.synth.score import Note
+
+#: Key length in white-key widths (150 mm / 23.5 mm).
+KEY_ASPECT = 6.4
+AUDIO_RATE = 44100
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    """How the synthetic video looks; defaults resemble a clean phone recording."""
+
+    width: int = 1280
+    height: int = 720
+    fps: float = 25.0
+    brightness: float = 1.0  # multiplicative exposure
+    gamma: float = 1.0  # >1 brightens mid-tones
+    colour_gains: tuple[float, float, float] = (1.0, 1.0, 1.0)  # R, G, B
+    blur_sigma: float = 0.5
+    noise_sigma: float = 2.0
+    perspective: float = 0.0  # 0 square-on; 1 strong seeded tilt, rotation, keystone
+    vignette: float = 0.15
+    n_keys: int = 88
+    lowest_pitch: int = 21
+    audio: bool = False
+    crf: int = 20
+
+    def __post_init__(self) -> None:
+        if self.width % 2 or self.height % 2:
+            raise ValueError("width and height must be even for yuv420p")
+        KeyboardLayout(self.lowest_pitch, self.n_keys)  # validates
+
+    @property
+    def layout(self) -> KeyboardLayout:
+        return KeyboardLayout(self.lowest_pitch, self.n_keys)
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["colour_gains"] = list(self.colour_gains)
+        return d
+
+
+# ------------------------------------------------------------------------ camera
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Canonical (square-on) keyboard view and the homography to the image."""
+
+    canonical: KeyboardGeometry
+    image: KeyboardGeometry
+    h: np.ndarray  # canonical px -> image px
+    key_w: float  # canonical pixels per white key
+
+    def to_image(self, pts: np.ndarray) -> np.ndarray:
+        pts = np.asarray(pts, dtype=np.float64)
+        flat = np.concatenate([pts.reshape(-1, 2), np.ones((pts.size // 2, 1))], axis=1) @ self.h.T
+        return (flat[:, :2] / flat[:, 2:3]).reshape(pts.shape)
+
+    def rect_to_canonical(self, pts: np.ndarray) -> np.ndarray:
+        return self.canonical.to_image(pts)
+
+
+def make_camera(options: RenderOptions, seed: int) -> Camera:
+    """Keyboard across ~95 % of the frame at ~40 % height, then a seeded tilt.
+
+    ``perspective`` scales a rotation (up to ~4 deg), a keystone (far edge up
+    to ~12 % shorter), a side-to-side skew, a shift and a zoom-out.
+    """
+    w, h = options.width, options.height
+    layout = options.layout
+    n_white = layout.n_white
+    kw = 0.953 * w / n_white
+    key_len = KEY_ASPECT * kw
+    if key_len > 0.3 * h:  # few keys: keep the hands in frame
+        key_len = 0.3 * h
+        kw = key_len / KEY_ASPECT
+    x0 = 0.5 * (w - kw * n_white)
+    y0 = 0.40 * h
+    canon = np.array([[x0, y0], [x0 + kw * n_white, y0], [x0 + kw * n_white, y0 + key_len], [x0, y0 + key_len]])
+    a = float(options.perspective)
+    rng = np.random.default_rng([seed, 0xCA3])
+    u = rng.uniform(-1, 1, size=6)
+    corners = canon.copy()
+    if a > 0:
+        top_shrink = (0.04 + 0.08 * abs(u[0])) * a
+        skew = 0.05 * u[1] * a
+        width_top = corners[1, 0] - corners[0, 0]
+        corners[0, 0] += width_top * top_shrink / 2
+        corners[1, 0] -= width_top * top_shrink / 2
+        corners[0, 1] -= skew * key_len
+        corners[3, 1] -= skew * key_len * 0.6
+        corners[1, 1] += skew * key_len
+        corners[2, 1] += skew * key_len * 0.6
+        ang = np.radians(4.0 * u[2] * a)
+        zoom = 1.0 - 0.06 * a * abs(u[3])
+        centre = np.array([w / 2, y0 + key_len / 2])
+        rot = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+        corners = (corners - centre) @ rot.T * zoom + centre
+        corners += np.array([0.02 * w * u[4] * a, 0.05 * h * u[5] * a])
+    hmat = cv2.getPerspectiveTransform(canon.astype(np.float32), corners.astype(np.float32)).astype(np.float64)
+    return Camera(KeyboardGeometry(canon, layout), KeyboardGeometry(corners, layout), hmat, kw)
+
+
+# ---------------------------------------------------------------------- keyboard
+
+
+def _smooth_noise(rng: np.random.Generator, shape: tuple[int, int], cells: int) -> np.ndarray:
+    small = rng.standard_normal((cells, max(2, cells * shape[1] // max(shape[0], 1)))).astype(np.float32)
+    return cv2.resize(small, (shape[1], shape[0]), interpolation=cv2.INTER_CUBIC)
+
+
+def _blend(img: np.ndarray, mask: np.ndarray, colour: np.ndarray) -> None:
+    """img = img*(1-m) + colour*m, mask uint8 0..255, colour per pixel or constant."""
+    m = (mask.astype(np.float32) / 255.0)[..., None]
+    img[:] = np.clip(img * (1 - m) + colour * m, 0, 255)
+
+
+@dataclass
+class KeyboardImage:
+    """The pre-rendered keyboard: at rest, all keys pressed, and per-key masks."""
+
+    rest: np.ndarray
+    pressed: np.ndarray
+    masks: dict[int, tuple[tuple[int, int, int, int], np.ndarray]] = field(default_factory=dict)
+
+    def paint(self, frame: np.ndarray, down: Sequence[int]) -> None:
+        """Paste the pressed look of the keys ``down`` into ``frame``."""
+        for p in down:
+            if p not in self.masks:
+                continue
+            (x0, y0, x1, y1), m = self.masks[p]
+            roi = frame[y0:y1, x0:x1]
+            np.copyto(roi, self.pressed[y0:y1, x0:x1], where=m[..., None])
+
+
+def _fill(shape: tuple[int, int], polys: Sequence[np.ndarray]) -> np.ndarray:
+    mask = np.zeros(shape, np.uint8)
+    cv2.fillPoly(mask, [np.round(p * 16).astype(np.int32) for p in polys], 255, cv2.LINE_AA, 4)
+    return mask
+
+
+def render_keyboard(cam: Camera, options: RenderOptions, seed: int) -> KeyboardImage:
+    """Room, piano body, felt, white keys with gaps, black keys, shading."""
+    w, h = options.width, options.height
+    geo = cam.image
+    layout = geo.layout
+    nw = float(layout.n_white)
+    rng = np.random.default_rng([seed, 0xB0A2])
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
+    rect = geo.to_rectified(np.stack([xs + 0.5, ys + 0.5], axis=-1))
+    rx, ry = rect[..., 0], rect[..., 1]
+
+    room = np.array(rng.uniform([30, 34, 38], [55, 58, 66]), dtype=np.float32)
+    img = np.empty((h, w, 3), np.float32)
+    img[:] = room
+    img += (_smooth_noise(rng, (h, w), 6) * 7.0)[..., None]
+
+    def region(x_lo: float, x_hi: float, y_lo: float, y_hi: float) -> np.ndarray:
+        poly = geo.to_image(np.array([[x_lo, y_lo], [x_hi, y_lo], [x_hi, y_hi], [x_lo, y_hi]]))
+        return _fill((h, w), [poly])
+
+    body = np.array([20, 20, 23], np.float32)
+    cheek = 0.8
+    body_img = body + (np.clip(1.0 - np.abs(ry + 0.55) * 2.0, 0, 1) * 14.0)[..., None]
+    _blend(img, region(-cheek, nw + cheek, -1.4, 1.08), body_img)
+    _blend(img, region(-cheek, nw + cheek, -0.3, -0.26), np.array([44, 44, 48], np.float32))  # fallboard lip
+    _blend(img, region(-cheek * 0.95, nw + cheek * 0.95, 1.0, 1.075), np.array([30, 30, 34], np.float32))
+    _blend(img, region(0, nw, -0.045, 0.0), np.array([28, 22, 105], np.float32))  # felt strip
+
+    polys = geo.key_polygons()
+    whites = [p for p in layout.pitches if not is_black(p)]
+    blacks = [p for p in layout.pitches if is_black(p)]
+    ivory = np.array(rng.uniform([214, 226, 232], [228, 238, 246]), np.float32)
+    grad = (0.9 + 0.1 * np.clip(ry, 0, 1))[..., None]
+    white_col = ivory * grad
+    rest = img.copy()
+    pressed = img.copy()
+    wmask = _fill((h, w), [polys[p] for p in whites])
+    _blend(rest, wmask, white_col)
+    _blend(pressed, wmask, white_col * 0.86)
+    edge = np.clip((ry - 0.985) / 0.015, 0, 1)[..., None]  # rounded front edge catches light
+    for im in (rest, pressed):
+        front = (wmask > 0)[..., None] & (edge > 0)
+        im[:] = np.where(front, im * (1 - 0.15 * edge) + 255 * 0.15 * edge, im)
+    # black keys: shadow on the whites, body, top face and a sheen toward the front
+    bl = layout
+    shadow_polys = [geo.to_image(bl.polygon(p) + np.array([0.05, 0.03])) for p in blacks]
+    smask = cv2.GaussianBlur(_fill((h, w), shadow_polys), (0, 0), max(1.0, cam.key_w * 0.08))
+    smask = (smask.astype(np.float32) * (wmask > 0)).astype(np.uint8)
+    for im in (rest, pressed):
+        im[:] = im * (1 - 0.35 * smask[..., None] / 255.0)
+    bmask = _fill((h, w), [polys[p] for p in blacks])
+    tops = []
+    for p in blacks:
+        x0, x1 = bl.x_range(p)
+        inset = 0.1 * (x1 - x0)
+        tops.append(geo.to_image(np.array([[x0 + inset, 0.0], [x1 - inset, 0.0],
+                                           [x1 - inset, BLACK_LENGTH - 0.06], [x0 + inset, BLACK_LENGTH - 0.06]])))
+    tmask = _fill((h, w), tops)
+    sheen = (np.clip((ry - 0.2) / 0.4, 0, 1) * 26.0)[..., None]
+    for im, k in ((rest, 1.0), (pressed, 0.8)):
+        _blend(im, bmask, np.array([14, 14, 16], np.float32))
+        _blend(im, tmask, (np.array([30, 30, 33], np.float32) + sheen) * k)
+    # gaps between white keys
+    gap = (60, 60, 64)
+    thick = 1
+    for im in (rest, pressed):
+        u8 = np.clip(im, 0, 255).astype(np.uint8)
+        for p in whites:
+            cv2.polylines(u8, [np.round(polys[p] * 16).astype(np.int32)], True, gap, thick, cv2.LINE_AA, 4)
+        im[:] = u8
+    # vignette
+    if options.vignette > 0:
+        r2 = ((xs - w / 2) / (w / 2)) ** 2 + ((ys - h / 2) / (h / 2)) ** 2
+        vig = (1.0 - options.vignette * np.clip(r2 / 2, 0, 1))[..., None].astype(np.float32)
+        rest *= vig
+        pressed *= vig
+    ki = KeyboardImage(np.clip(rest, 0, 255).astype(np.uint8), np.clip(pressed, 0, 255).astype(np.uint8))
+    for p, poly in polys.items():
+        x0, y0 = np.floor(poly.min(axis=0)).astype(int)
+        x1, y1 = np.ceil(poly.max(axis=0)).astype(int) + 1
+        x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+        if x1 <= x0 or y1 <= y0:
+            continue
+        m = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.fillPoly(m, [np.round((poly - (x0, y0)) * 16).astype(np.int32)], 1, cv2.LINE_8, 4)
+        ki.masks[p] = ((x0, y0, x1, y1), m.astype(bool))
+    return ki
+
+
+# ------------------------------------------------------------------------ frames
+
+
+@dataclass
+class Performer:
+    """Both hands of the player: plans, shapes, skins and where the body is."""
+
+    plans: dict[str, FingerPlan]
+    shapes: dict[str, HandShape]
+    skin: Skin
+    shoulders: dict[str, np.ndarray]
+
+    @classmethod
+    def create(cls, notes: list[Note], cam: Camera, options: RenderOptions, seed: int) -> "Performer":
+        layout = options.layout
+        rng = np.random.default_rng([seed, 0x4A7D])
+        scale = float(rng.uniform(0.93, 1.07))
+        shapes = {s: HandShape(scale=scale) for s in "LR"}
+        mid = layout.centre_x(60) if layout.contains(60) else layout.n_white / 2
+        homes = {"L": max(mid - 7, 3.0), "R": min(mid + 7, layout.n_white - 4.0)}
+        plans = {s: FingerPlan(s, [n for n in notes if n.hand == s], layout, homes[s], seed) for s in "LR"}
+        body_x = float(cam.rect_to_canonical(np.array([[mid, 1.0]]))[0, 0])
+        h = options.height
+        half = 0.17 * options.width
+        shoulders = {"L": np.array([body_x - half, 1.5 * h]), "R": np.array([body_x + half, 1.5 * h])}
+        return cls(plans, shapes, random_skin(rng), shoulders)
+
+    def skeletons(self, t: float, cam: Camera) -> dict[str, tuple[Skeleton, np.ndarray]]:
+        """Both hands at video time ``t``, in image pixels, with press amounts."""
+        out = {}
+        for side in "LR":
+            tips, press = self.plans[side].tips(t)
+            tips_px = cam.rect_to_canonical(tips)
+            sk = solve_skeleton(tips_px, press, side, self.shapes[side], cam.key_w, self.shoulders[side])
+            out[side] = (sk.mapped(cam.to_image), press)
+        return out
+
+
+def _lut(options: RenderOptions) -> np.ndarray | None:
+    """One per-channel table for exposure, gamma and colour cast (BGR order)."""
+    gains = np.array(options.colour_gains[::-1]) * options.brightness
+    if np.allclose(gains, 1.0) and options.gamma == 1.0:
+        return None
+    x = np.arange(256, dtype=np.float64) / 255.0
+    y = np.power(x, 1.0 / options.gamma)[:, None] * gains[None, :]
+    return np.clip(y * 255.0 + 0.5, 0, 255).astype(np.uint8).reshape(1, 256, 3)
+
+
+class FrameRenderer:
+    """Draws frame ``i`` of the performance (BGR uint8)."""
+
+    def __init__(self, notes: list[Note], options: RenderOptions, seed: int) -> None:
+        self.options = options
+        self.cam = make_camera(options, seed)
+        self.keyboard = render_keyboard(self.cam, options, seed)
+        self.performer = Performer.create(notes, self.cam, options, seed)
+        self.notes = notes
+        self.lut = _lut(options)
+        self._noise = np.empty((options.height, options.width, 3), np.int16)
+        cv2.setRNGSeed(int(seed) & 0x7FFFFFFF)
+
+    def keys_down(self, t: float) -> list[int]:
+        return [n.pitch for n in self.notes if n.onset - 0.015 <= t < n.offset]
+
+    def frame(self, t: float) -> tuple[np.ndarray, dict[str, Skeleton]]:
+        o = self.options
+        img = self.keyboard.rest.copy()
+        self.keyboard.paint(img, self.keys_down(t))
+        hands = self.performer.skeletons(t, self.cam)
+        self._shadow(img, [sk for sk, _ in hands.values()])
+        for side in "LR":
+            sk, press = hands[side]
+            draw_hand(img, sk, self.performer.skin, press)
+        if self.lut is not None:
+            img = cv2.LUT(img, self.lut)
+        if o.blur_sigma > 0:
+            img = cv2.GaussianBlur(img, (0, 0), o.blur_sigma)
+        if o.noise_sigma > 0:
+            cv2.randn(self._noise, 0, o.noise_sigma)
+            img = cv2.add(img.astype(np.int16), self._noise).clip(0, 255).astype(np.uint8)
+        return img, {s: sk for s, (sk, _) in hands.items()}
+
+    def _shadow(self, img: np.ndarray, skeletons: list[Skeleton]) -> None:
+        """Soft shadow of both hands, cast down-right by a light above-left."""
+        h, w = img.shape[:2]
+        mask = np.zeros((h // 2, w // 2), np.uint8)
+        off = np.array([0.35, 0.45]) * self.cam.key_w
+
+        def half(pts: np.ndarray) -> np.ndarray:
+            return (pts + off) * 0.5
+
+        for sk in skeletons:
+            small = Skeleton(half(sk.joints), sk.radii * 0.5, half(sk.elbow), sk.wrist_half_width * 0.5,
+                             sk.forearm_half_width * 0.5, sk.side)
+            hand_silhouette(mask, small, 255)
+        mask = cv2.GaussianBlur(mask, (0, 0), max(1.0, self.cam.key_w * 0.25))
+        mask = cv2.resize(mask, (w, h), interpolation=cv2.INTER_LINEAR)
+        k = cv2.merge([255 - (mask >> 2) - (mask >> 4)] * 3)  # darken up to ~31 %
+        cv2.multiply(img, k, dst=img, scale=1.0 / 255.0)
+
+
+# ------------------------------------------------------------------------- audio
+
+
+def synth_audio(notes: list[Note], seconds: float, seed: int, rate: int = AUDIO_RATE) -> np.ndarray:
+    """Mono float32 track: a click and a decaying tone at every onset (video time)."""
+    n = int(round(seconds * rate))
+    out = np.zeros(n, np.float32)
+    rng = np.random.default_rng([seed, 0xA0D])
+    click = (rng.standard_normal(int(0.004 * rate)) * np.linspace(1, 0, int(0.004 * rate))).astype(np.float32)
+    for note in notes:
+        i0 = int(round(note.onset * rate))
+        if i0 >= n:
+            continue
+        dur = min(note.offset - note.onset + 0.25, 1.5)
+        m = min(int(dur * rate), n - i0)
+        t = np.arange(m) / rate
+        f = 440.0 * 2 ** ((note.pitch - 69) / 12)
+        env = np.exp(-t / 0.4) * np.minimum(1.0, t / 0.002)
+        tone = (np.sin(2 * np.pi * f * t) + 0.3 * np.sin(4 * np.pi * f * t)) * env
+        out[i0:i0 + m] += (0.25 * note.velocity / 127 * tone).astype(np.float32)
+        k = min(len(click), n - i0)
+        out[i0:i0 + k] += 0.3 * note.velocity / 127 * click[:k]
+    peak = float(np.abs(out).max()) if n else 0.0
+    if peak > 0.95:
+        out *= 0.95 / peak
+    return out
+
+
+# ------------------------------------------------------------------------- video
+
+
+@dataclass
+class RenderResult:
+    """What the video writer knows afterwards: camera, frame count, landmarks."""
+
+    camera: Camera
+    n_frames: int
+    landmarks: np.ndarray  # (n_frames, 2 [L, R], 21, 2) image px of the drawn joints
+
+
+def write_video(path: Path, notes: list[Note], options: RenderOptions, seed: int, seconds: float) -> RenderResult:
+    """Render ``seconds`` of video (notes in video time) to an H.264 mp4 via PyAV."""
+    import av
+
+    fr = FrameRenderer(notes, options, seed)
+    n_frames = max(1, int(round(seconds * options.fps)))
+    rate = _fps_fraction(options.fps)
+    audio = synth_audio(notes, n_frames / options.fps, seed) if options.audio else None
+    lms = np.zeros((n_frames, 2, 21, 2), np.float32)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.part")
+    with av.open(str(tmp), mode="w", format="mp4") as container:
+        vs = container.add_stream("libx264", rate=rate)
+        vs.width, vs.height, vs.pix_fmt = options.width, options.height, "yuv420p"
+        vs.options = {"crf": str(options.crf), "preset": "veryfast", "tune": "film"}
+        vs.thread_type = "AUTO"
+        astream = None
+        a_pos = 0
+        if audio is not None:
+            astream = container.add_stream("aac", rate=AUDIO_RATE, layout="mono")
+        for i in range(n_frames):
+            img, sks = fr.frame(i / options.fps)
+            lms[i, 0], lms[i, 1] = sks["L"].joints, sks["R"].joints
+            frame = av.VideoFrame.from_ndarray(img, format="bgr24")
+            frame.pts = i
+            for pkt in vs.encode(frame):
+                container.mux(pkt)
+            if astream is not None and audio is not None:
+                a_pos = _encode_audio(container, astream, audio, a_pos, int((i + 1) / options.fps * AUDIO_RATE))
+        for pkt in vs.encode():
+            container.mux(pkt)
+        if astream is not None and audio is not None:
+            a_pos = _encode_audio(container, astream, audio, a_pos, len(audio))
+            for pkt in astream.encode():
+                container.mux(pkt)
+    tmp.replace(path)
+    return RenderResult(fr.cam, n_frames, lms)
+
+
+def _encode_audio(container: object, stream: object, audio: np.ndarray, start: int, stop: int) -> int:
+    import av
+
+    chunk = 1024
+    while start + chunk <= stop or (stop == len(audio) and start < stop):
+        piece = audio[start:start + chunk]
+        if len(piece) < chunk:
+            piece = np.pad(piece, (0, chunk - len(piece)))
+        frame = av.AudioFrame.from_ndarray(piece[None, :].astype(np.float32), format="fltp", layout="mono")
+        frame.sample_rate = AUDIO_RATE
+        frame.pts = start
+        for pkt in stream.encode(frame):  # type: ignore[attr-defined]
+            container.mux(pkt)  # type: ignore[attr-defined]
+        start += chunk
+    return start
+
+
+def _fps_fraction(fps: float) -> object:
+    from fractions import Fraction
+
+    return Fraction(fps).limit_denominator(1001)
