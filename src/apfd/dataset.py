@@ -14,6 +14,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+import polars as pl
 import pyarrow as pa
 import pyarrow.compute as pc
 from deltalake import CommitProperties, DeltaTable, write_deltalake
@@ -77,8 +78,8 @@ def current_keys(root: Path) -> dict[str, tuple[str, str]]:
     dt_ = _load(videos_path(root))
     if dt_ is None:
         return {}
-    t = dt_.to_pyarrow_table(columns=["video_id", "extract_key", "status"])
-    return {v: (k, s) for v, k, s in zip(*(t.column(c).to_pylist() for c in ("video_id", "extract_key", "status")))}
+    t = pl.read_delta(dt_, columns=["video_id", "extract_key", "status"])
+    return {v: (k, s) for v, k, s in t.iter_rows()}
 
 
 def version_names(root: Path) -> list[tuple[int, str]]:
@@ -151,7 +152,7 @@ def info(root: Path) -> DatasetInfo:
     n_notes = notes_dt.count() if notes_dt is not None else 0
     n_videos = n_failed = 0
     if videos_dt is not None:
-        status = videos_dt.to_pyarrow_table(columns=["status"]).column("status").to_pylist()
+        status = pl.read_delta(videos_dt, columns=["status"])["status"].to_list()
         n_videos, n_failed = len(status), status.count("failed")
     return DatasetInfo(root, notes_dt.version() if notes_dt is not None else None,
                        names[-1][1] if names else None, int(n_notes), n_videos, n_failed)

@@ -49,7 +49,7 @@ def match(pred: pl.DataFrame, truth: pl.DataFrame, tolerance: float = ONSET_TOLE
     p = pred.with_row_index("pred_row").sort("onset_s")
     t = truth.with_row_index("truth_row").sort("onset_s")
     joined = t.join_asof(p, on="onset_s", by="pitch", strategy="nearest", tolerance=tolerance, suffix="_pred",
-                         coalesce=True)
+                         coalesce=True, check_sortedness=False)
     return joined.sort("truth_row")
 
 

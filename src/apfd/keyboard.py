@@ -29,7 +29,7 @@ _BLACK_CENTRES = np.array([1.5, 3.5, 6.5, 8.5, 10.5]) * 7.0 / 12.0
 _BLACK_SEMITONE = np.array([1, 3, 6, 8, 10])
 #: Semitone of each white key of an octave (C D E F G A B).
 _WHITE_SEMITONE = np.array([0, 2, 4, 5, 7, 9, 11])
-_MIN_BLACK_KEYS = 5  # fewer matched black keys is not evidence of a keyboard
+_MIN_BLACK_KEYS = 7  # fewer matched black keys (about 1.5 octaves) is not evidence of a keyboard
 _PROVISIONAL_BLACK = BLACK_LENGTH  # rectified y of black-key bottoms before refinement
 _SX = 16.0  # rectified samples per white key (x)
 _SY = 160.0  # rectified samples per unit of y
@@ -389,32 +389,62 @@ def _rectify(grey: np.ndarray, hmat: np.ndarray, u_range: tuple[float, float], v
 
 
 def _refine_back(rect: _Rectified, row: _KeyRow) -> float:
-    """Back edge: where the narrow white strips between black keys start (dark -> bright)."""
-    us = _white_back_centres(row)
-    prof = _median_profile(rect, us, -0.25, 0.25)
-    if prof is None:
+    """Back edge: going up the narrow white strips between black keys, where they stop being bright.
+
+    The first drop below half the strip's brightness is taken, not the strongest
+    step: rendered keyboards often have a glowing line just above a dark band.
+    """
+    v_a, v_b = -0.3, 0.3
+    prof = _median_profile(rect, _white_back_centres(row), v_a, v_b)
+    if prof is None or len(prof) < int(0.5 * (v_b - v_a) * _SY):
         return 0.0
-    d = np.diff(prof)
-    k = int(np.argmax(d))
-    if d[k] < 0.1 * np.max(prof):
+    inside = prof[_rect_rows(0.1, 0.25, v_a)]
+    if inside.size == 0:
         return 0.0
-    return -0.25 + (k + 1.0) / _SY
+    level = 0.5 * float(np.median(inside))
+    start = int(round((0.1 - v_a) * _SY))
+    hit = _first_below(prof, start, -1, level)
+    return 0.0 if hit is None else v_a + hit / _SY
 
 
 def _refine_front(rect: _Rectified, row: _KeyRow, back: float) -> float:
-    """Front edge: the strongest bright -> dark step below the black keys along white-key centres."""
+    """Front edge: going down the white keys (below the black ones), where they stop being bright.
+
+    Falls back on the strongest bright -> dark step when the surface in front of
+    the keys is itself bright.
+    """
     lo, hi = int(np.floor(row.u_centre.min())), int(np.ceil(row.u_centre.max()))
     us = [j + 0.5 for j in range(lo, hi)]
     bl = _PROVISIONAL_BLACK - back
-    v_a, v_b = back + bl * 1.2, back + bl * 2.2
+    v_a, v_b = back + bl * 1.1, back + bl * 2.3
     prof = _median_profile(rect, us, v_a, v_b)
-    if prof is None:
+    if prof is None or len(prof) < 10:
         return back + bl / 0.63
+    n_in = max(3, int(0.12 * bl * _SY))
+    level = 0.5 * float(np.median(prof[:n_in]))
+    hit = _first_below(prof, 0, +1, level)
+    if hit is not None:
+        return v_a + hit / _SY
     sm = np.convolve(prof, np.ones(3) / 3, mode="same")
     d = sm[2:] - sm[:-2]
-    d[:3] = 0  # skip the start, where smoothing sees outside the range
-    k = int(np.argmin(d)) + 1
-    return v_a + k / _SY
+    d[:n_in] = 0
+    return v_a + (int(np.argmin(d)) + 1) / _SY
+
+
+def _rect_rows(v_lo: float, v_hi: float, v_a: float) -> slice:
+    """Profile indices of rows v_lo..v_hi for a profile that starts at v_a."""
+    return slice(int(round((v_lo - v_a) * _SY)), int(round((v_hi - v_a) * _SY)))
+
+
+def _first_below(prof: np.ndarray, start: int, step: int, level: float) -> float | None:
+    """Sub-pixel index where the profile, walked from ``start``, first falls below ``level``."""
+    i = start
+    while 0 <= i + step < len(prof):
+        a, b = prof[i], prof[i + step]
+        if a >= level > b:
+            return i + step * (a - level) / (a - b)
+        i += step
+    return None
 
 
 def _white_back_centres(row: _KeyRow) -> list[float]:
@@ -434,20 +464,28 @@ def _white_back_centres(row: _KeyRow) -> list[float]:
 
 
 def _median_profile(rect: _Rectified, us: list[float], v_a: float, v_b: float) -> np.ndarray | None:
-    """Median over narrow columns at ``us`` of the rectified image between rows v_a..v_b."""
-    ra, rb = rect.row(v_a), rect.row(v_b)
-    if ra < 0 or rb > rect.img.shape[0] or rb - ra < 5:
+    """Median over narrow columns at ``us`` of the rectified image from row v_a down to v_b.
+
+    The profile stops at the first row where fewer than three columns lie in the frame.
+    """
+    ra, rb = rect.row(v_a), min(rect.row(v_b), rect.img.shape[0])
+    if ra < 0 or rb - ra < 5:
         return None
     cols = []
     for u in us:
         c = rect.col(u)
         if 1 <= c < rect.img.shape[1] - 1:
             seg = rect.img[ra:rb, c - 1: c + 2].mean(axis=1)
-            if rect.valid[ra:rb, c - 1: c + 2].all():
-                cols.append(seg)
+            ok = rect.valid[ra:rb, c - 1: c + 2].all(axis=1)
+            cols.append(np.where(ok, seg, np.nan))
     if len(cols) < 3:
         return None
-    return np.median(np.array(cols), axis=0)
+    arr = np.array(cols)
+    n_ok = np.isfinite(arr).sum(axis=0)
+    end = int(np.argmax(n_ok < 3)) if (n_ok < 3).any() else arr.shape[1]
+    if end < 5:
+        return None
+    return np.nanmedian(arr[:, :end], axis=0)
 
 
 # ----------------------------------------------------------------- extent
@@ -605,7 +643,21 @@ def detect_keyboard(frames: list[np.ndarray], pitch_range: tuple[int, int] | Non
     layout = _choose_layout(ext, pitch_range)
     quad = np.array([[ext.left, back], [ext.right, back], [ext.right, front], [ext.left, front]], np.float64)
     corners = cv2.perspectiveTransform(quad[None], hmat)[0]
+    if not _plausible_quad(corners, ext.right - ext.left):
+        raise NoKeyboardError(f"no keyboard found in {n} sampled frames")
     return KeyboardGeometry(corners, layout)
+
+
+def _plausible_quad(c: np.ndarray, n_white: int) -> bool:
+    """A keyboard seen from above: convex, near-parallel front and back, keys longer than wide."""
+    if not cv2.isContourConvex(c.astype(np.float32).reshape(-1, 1, 2)):
+        return False
+    back, front = np.linalg.norm(c[1] - c[0]), np.linalg.norm(c[2] - c[3])
+    left, right = np.linalg.norm(c[3] - c[0]), np.linalg.norm(c[2] - c[1])
+    if not 0.75 < back / front < 1.33 or not 0.6 < left / right < 1.67:
+        return False
+    key_aspect = 0.5 * (left + right) / (0.5 * (back + front) / n_white)
+    return 2.5 < key_aspect < 14.0
 
 
 def _looks_like_keys(rect: _Rectified, row: _KeyRow, back: float, front: float) -> bool:

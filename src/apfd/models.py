@@ -12,7 +12,6 @@ altered file raises :class:`apfd.errors.ModelError`.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import threading
@@ -20,6 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from apfd.errors import ModelError
+from apfd.fingerprint import file_sha256
 
 if TYPE_CHECKING:  # pragma: no cover
     import onnxruntime
@@ -62,11 +62,8 @@ def model_path(name: str) -> Path:
 
 
 def _sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+    """Content sha256, memoised on (path, size, mtime): cache keys ask for it on every task."""
+    return file_sha256(path)
 
 
 def load_manifest(directory: Path | None = None) -> dict:

@@ -44,6 +44,9 @@ def probe(path: Path) -> VideoInfo:
     path = check_file(path, "video")
     try:
         with av.open(str(path)) as container:
+            fmt = container.format.name or ""
+            if fmt == "image2" or fmt.endswith("_pipe"):
+                raise InputError(f"not a video but a still image ({fmt}): {path}")
             vstreams = [s for s in container.streams if s.type == "video"]
             has_audio = any(s.type == "audio" for s in container.streams)
             if not vstreams:

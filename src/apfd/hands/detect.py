@@ -50,50 +50,66 @@ class Tile:
     side: float
 
 
-def _row_tiles(x_lo: float, x_hi: float, y0: float, side: float, overlap: float) -> list[Tile]:
-    """Tiles of ``side`` covering [x_lo, x_hi] at top ``y0``, overlapping by ``overlap``."""
-    span = x_hi - x_lo
+def _spread(lo: float, hi: float, side: float, overlap: float) -> np.ndarray:
+    """Start positions of tiles of ``side`` covering [lo, hi] with the given overlap."""
+    span = hi - lo
     if span <= side:
-        return [Tile((x_lo + x_hi - side) / 2, y0, side)]
-    n = int(np.ceil((span - side * overlap) / (side * (1 - overlap))))
-    n = max(n, 2)
-    xs = np.linspace(x_lo, x_hi - side, n)
-    return [Tile(float(x), y0, side) for x in xs]
+        return np.array([(lo + hi - side) / 2])
+    n = max(2, int(np.ceil((span - side) / (side * (1 - overlap)))) + 1)
+    return np.linspace(lo, hi - side, n)
+
+
+def grid_tiles(x_lo: float, x_hi: float, y_lo: float, y_hi: float, side: float,
+               overlap: float) -> list[Tile]:
+    """Square tiles of ``side`` covering a rectangle, overlapping by ``overlap``."""
+    return [Tile(float(x), float(y), side) for y in _spread(y_lo, y_hi, side, overlap)
+            for x in _spread(x_lo, x_hi, side, overlap)]
+
+
+#: Tile sides as fractions of the frame height (no keyboard): a tile works best
+#: at 2.5-3 hand sizes, and hands span 0.15-0.3 of the height in these videos.
+FRAME_TILE_SIDES = (2 / 3, 1 / 2)
+#: Tile sides in white-key widths when the keyboard is known (a hand ~ 6.5 keys).
+KEYBOARD_TILE_SIDES = (14.0, 20.0)
 
 
 def frame_tiles(shape: tuple[int, ...], keyboard: KeyboardGeometry | None = None,
-                overlap: float = 0.25) -> list[Tile]:
-    """Letterboxed whole frame plus tiles over where the hands are expected."""
+                sides: Sequence[float] | None = None, overlap: float = 0.5) -> list[Tile]:
+    """Letterboxed whole frame plus tiles over where the hands are expected.
+
+    Without a keyboard the tiles cover the lower two thirds of the frame; the
+    ``sides`` are fractions of the frame height (keyboard: white-key widths).
+    """
     h, w = shape[:2]
     side = max(h, w)
     tiles = [Tile((w - side) / 2, (h - side) / 2, side)]
     if keyboard is not None:
-        tiles += keyboard_tiles(shape, keyboard, overlap)
-    else:
-        band = 2 * h / 3
-        tiles += _row_tiles(0, w, h - band, band, overlap)
-        tiles += _row_tiles(0, w, h - band, band / 2, overlap)
-        tiles += _row_tiles(0, w, h - band / 2, band / 2, overlap)
+        return tiles + keyboard_tiles(shape, keyboard, sides or KEYBOARD_TILE_SIDES, overlap)
+    for f in sides or FRAME_TILE_SIDES:
+        tiles += grid_tiles(0, w, h / 3, h, f * h, overlap)
     return tiles
 
 
 def keyboard_tiles(shape: tuple[int, ...], keyboard: KeyboardGeometry,
-                   overlap: float = 0.25) -> list[Tile]:
-    """Square tiles along the keyboard, reaching from its back edge to in front of it.
+                   sides: Sequence[float] = KEYBOARD_TILE_SIDES, overlap: float = 0.5) -> list[Tile]:
+    """Square tiles along the keyboard band, from its back edge to in front of it.
 
-    The tile side follows the key depth in pixels (a hand is about 1.3 key
-    lengths long), so the hand fills a similar share of the palm input in
-    every video.
+    Sides scale with the white-key width in pixels, so the hand fills a
+    similar share of the palm input whatever the video's zoom.
     """
     h, w = shape[:2]
     c = keyboard.corners
+    key_w = keyboard.width_px / keyboard.layout.n_white
     depth = float(0.5 * (np.linalg.norm(c[3] - c[0]) + np.linalg.norm(c[2] - c[1])))
     x_lo = max(0.0, float(c[:, 0].min()))
     x_hi = min(float(w), float(c[:, 0].max()))
-    back = float(min(c[0, 1], c[1, 1]))
-    side = min(float(h), 3.0 * depth)
-    y0 = min(max(0.0, back - 0.5 * depth), max(0.0, h - side))
-    return _row_tiles(x_lo, x_hi, y0, side, overlap)
+    y_lo = max(0.0, float(min(c[0, 1], c[1, 1])) - 0.3 * depth)
+    y_hi = min(float(h), float(max(c[2, 1], c[3, 1])) + 0.8 * depth)
+    tiles: list[Tile] = []
+    for k in sides:
+        side = min(float(max(h, w)), k * key_w)
+        tiles += grid_tiles(x_lo, x_hi, y_lo, max(y_hi, y_lo + side), side, overlap)
+    return tiles
 
 
 def tile_input(image_bgr: np.ndarray, tile: Tile, size: int, out: np.ndarray) -> None:
@@ -170,8 +186,11 @@ class HandDetector:
 
     def __init__(self, min_score: float = 0.5, min_presence: float = 0.5, nms_iou: float = 0.3,
                  max_candidates: int = 6, dedupe_iou: float = 0.4, refine: bool = True,
-                 mirror: bool = True, palm_model: ModelFn | None = None,
-                 landmark_model: ModelFn | None = None, box_margin: float = 0.05) -> None:
+                 mirror: bool = False, palm_model: ModelFn | None = None,
+                 landmark_model: ModelFn | None = None, box_margin: float = 0.05,
+                 tile_sides: Sequence[float] | None = None, tile_overlap: float = 0.5) -> None:
+        self.tile_sides = tile_sides
+        self.tile_overlap = tile_overlap
         self.palm = PalmModel(palm_model or default_runner("palm"), min_score, nms_iou)
         self.landmarks = LandmarkModel(landmark_model or default_runner("landmark"), mirror=mirror)
         self.min_presence = min_presence
@@ -182,7 +201,8 @@ class HandDetector:
 
     def palm_rois(self, image_bgr: np.ndarray, keyboard: KeyboardGeometry | None = None) -> list[Roi]:
         """Candidate hand regions from the tiled palm detector, best first."""
-        dets = self.palm(image_bgr, frame_tiles(image_bgr.shape, keyboard))
+        tiles = frame_tiles(image_bgr.shape, keyboard, self.tile_sides, self.tile_overlap)
+        dets = self.palm(image_bgr, tiles)
         order = np.argsort(-dets.scores)[: self.max_candidates]
         return [roi_from_palm(dets.boxes[i], dets.keypoints[i]) for i in order]
 

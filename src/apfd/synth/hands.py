@@ -28,7 +28,7 @@ FINGERS = ((5, 6, 7, 8), (9, 10, 11, 12), (13, 14, 15, 16), (17, 18, 19, 20))
 TIPS = (4, 8, 12, 16, 20)
 
 #: Resting tip depth (rectified y) per finger 1..5 when the hand plays white keys.
-REST_Y = np.array([0.88, 0.79, 0.76, 0.78, 0.83])
+REST_Y = np.array([0.93, 0.75, 0.71, 0.74, 0.80])
 #: How far a released finger hovers toward the front (rectified y).
 LIFT_Y = 0.035
 
@@ -48,7 +48,7 @@ class HandShape:
     mcp: tuple[tuple[float, float], ...] = ((3.75, -1.22), (3.95, -0.41), (3.75, 0.42), (3.35, 1.18))
     #: straight length MCP -> tip of fingers 2-5, and thumb CMC->MCP->IP->tip
     length: tuple[float, ...] = (3.3, 3.65, 3.45, 2.75)
-    thumb_segments: tuple[float, float, float] = (1.55, 1.35, 1.15)
+    thumb_segments: tuple[float, float, float] = (2.0, 1.55, 1.35)
     #: finger radius at the knuckle and at the tip
     radius: tuple[tuple[float, float], ...] = ((0.47, 0.38), (0.42, 0.35), (0.43, 0.35), (0.41, 0.34),
                                                (0.37, 0.30))
@@ -58,10 +58,10 @@ class HandShape:
     def natural_tip(self, finger: int) -> np.ndarray:
         """Where a relaxed, curved finger's tip lies in (u, v) on the keys."""
         if finger == 1:
-            return np.array([3.05, -2.35])
+            return np.array([4.55, -2.3])
         u, v = self.mcp[finger - 2]
         spread = (-0.2, -0.05, 0.1, 0.3)[finger - 2]
-        return np.array([u + 0.74 * self.length[finger - 2], v + spread])
+        return np.array([u + 0.8 * self.length[finger - 2], v + spread])
 
 
 @dataclass(frozen=True)
@@ -113,7 +113,11 @@ class FingerPlan:
     def __post_init__(self) -> None:
         self.direction = 1.0 if self.hand == "R" else -1.0
         rng = np.random.default_rng([self.seed, 0x4A4D, ord(self.hand)])
-        self._targets = {id(n): self._target(n, rng) for n in self.notes}
+        deep: dict[float, bool] = {}  # chords whose thumb is on a black key: the hand moves in
+        for n in self.notes:
+            key = round(n.onset, 3)
+            deep[key] = deep.get(key, False) or (is_black(n.pitch) and n.finger == 1)
+        self._targets = {id(n): self._target(n, deep[round(n.onset, 3)], rng) for n in self.notes}
         self.groups = self._build_groups()
         self._t = np.array([g.t for g in self.groups])
         self._press = [(n.onset, n.offset, n.finger) for n in self.notes]
@@ -122,16 +126,24 @@ class FingerPlan:
         """The rectified point the finger touches for this note."""
         return self._targets[id(note)]
 
-    def _target(self, n: Note, rng: np.random.Generator) -> np.ndarray:
+    def _target(self, n: Note, deep: bool, rng: np.random.Generator) -> np.ndarray:
+        """A touch point on the key: black keys near their front half, white keys
+        on their wide front part, or between the black keys when the thumb is
+        on a black key (``deep``: the whole hand moves in)."""
         x0, x1 = self.layout.x_range(n.pitch)
         w = x1 - x0
         if is_black(n.pitch):
             x = 0.5 * (x0 + x1) + rng.uniform(-0.12, 0.12) * w
-            y = rng.uniform(0.36, 0.5) * BLACK_LENGTH / 0.63 + (0.05 if n.finger == 1 else 0.0)
-            y = min(y, BLACK_LENGTH - 0.08)
+            lo, hi = (0.50, 0.57) if n.finger == 1 else (0.38, 0.54)
+            y = rng.uniform(lo, hi) * BLACK_LENGTH / 0.63
+        elif deep:
+            poly = self.layout.polygon(n.pitch)
+            bx0, bx1 = poly[0, 0], poly[1, 0]  # the narrow part between the black keys
+            x = 0.5 * (bx0 + bx1) + rng.uniform(-0.2, 0.2) * (bx1 - bx0)
+            y = rng.uniform(0.5, 0.58) * BLACK_LENGTH / 0.63
         else:
             x = 0.5 * (x0 + x1) + rng.uniform(-0.14, 0.14) * w
-            y = float(np.clip(REST_Y[n.finger - 1] + rng.uniform(-0.05, 0.05), BLACK_LENGTH + 0.06, 0.95))
+            y = float(np.clip(REST_Y[n.finger - 1] + rng.uniform(-0.05, 0.05), BLACK_LENGTH + 0.05, 0.95))
         return np.array([x, y])
 
     def _natural(self, anchors: dict[int, np.ndarray]) -> np.ndarray:

@@ -1,0 +1,78 @@
+"""Bad inputs end in one line on stderr, a non-zero exit, no traceback and no output files."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from tests.test_midi import write_midi
+
+APFD = [sys.executable, "-m", "apfd.cli"]
+
+
+def run(*args, cwd=None):
+    return subprocess.run([*APFD, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+def write_video(path: Path, frames: int = 30, colour=(0, 0, 0)) -> Path:
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25, (320, 240))
+    for _ in range(frames):
+        writer.write(np.full((240, 320, 3), colour, np.uint8))
+    writer.release()
+    return path
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("bad inputs é")  # a path with a space and non-ASCII
+    good_midi = write_midi(d / "ok.mid", [(60, 0.5, 1.0, 80)])
+    black = write_video(d / "black.mp4")
+    truncated = d / "truncated.mp4"
+    truncated.write_bytes(black.read_bytes()[: black.stat().st_size // 2])
+    (d / "random.mp4").write_bytes(np.random.default_rng(0).bytes(20000))
+    (d / "empty.mp4").write_bytes(b"")
+    (d / "not-midi.mid").write_bytes(b"MThd garbage")
+    cv2.imwrite(str(d / "still.png"), np.zeros((50, 50, 3), np.uint8))
+    (d / "still.mp4").write_bytes((d / "still.png").read_bytes())
+    empty_midi = write_midi(d / "no-notes.mid", [])
+    return d, good_midi, black, empty_midi
+
+
+@pytest.mark.parametrize("video, midi, reason", [
+    ("missing.mp4", "ok.mid", "video not found"),
+    ("empty.mp4", "ok.mid", "video is empty"),
+    ("random.mp4", "ok.mid", "video"),
+    ("truncated.mp4", "ok.mid", "video"),
+    ("still.mp4", "ok.mid", "still image"),
+    ("black.mp4", "not-midi.mid", "not a readable MIDI file"),
+    ("black.mp4", "no-notes.mid", "no (non-drum) notes"),
+    ("black.mp4", "missing.mid", "MIDI file not found"),
+    ("black.mp4", "ok.mid", "no keyboard found"),
+])
+def test_extract_bad_input(files, video, midi, reason):
+    d = files[0]
+    out = d / f"out-{video}-{midi}"
+    r = run("extract", d / video, "--midi", d / midi, "--out", out)
+    assert r.returncode != 0
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith("apfd: error:") and reason in lines[0], lines[0]
+    assert "Traceback" not in r.stderr
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_keyboard_and_hands_bad_input(files):
+    d = files[0]
+    for args in (("keyboard", d / "missing.mp4"), ("hands", d / "missing.png"), ("keyboard", d / "random.mp4")):
+        r = run(*args)
+        assert r.returncode != 0 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert r.stderr.startswith("apfd: error:")
+
+
+def test_eval_bad_input(files):
+    d = files[0]
+    r = run("eval", d / "not-midi.mid", d / "missing.parquet")
+    assert r.returncode != 0 and r.stderr.startswith("apfd: error:") and len(r.stderr.strip().splitlines()) == 1
