@@ -10,7 +10,7 @@ export PREFECT_SERVER_ANALYTICS_ENABLED := false
 export PREFECT_LOCAL_STORAGE_PATH ?= $(CURDIR)/.apfd-cache/results
 export PREFECT_RESULTS_PERSIST_BY_DEFAULT := true
 
-.PHONY: run test install models models-check clean
+.PHONY: run test install models models-check eval-synthetic clean
 
 $(STAMP): pyproject.toml requirements.lock
 	$(PYTHON) -m venv $(VENV)
@@ -37,3 +37,7 @@ models-check: $(STAMP)
 
 clean:
 	rm -rf .prefect .apfd-cache data
+
+# Accuracy on rendered performances with known fingering (several seeds, no offset hint).
+eval-synthetic: $(STAMP)
+	scripts/eval_synthetic.sh 20 1 2 3

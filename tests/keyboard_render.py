@@ -61,3 +61,36 @@ def render(geo: KeyboardGeometry, size: tuple[int, int], rng: np.random.Generato
 def corner_error_pct(found: KeyboardGeometry, truth: KeyboardGeometry) -> float:
     """Largest corner distance as % of the true keyboard width."""
     return float(100 * np.linalg.norm(found.corners - truth.corners, axis=1).max() / truth.width_px)
+
+
+def add_hands(img: np.ndarray, geo: KeyboardGeometry, rng: np.random.Generator, n: int = 2) -> np.ndarray:
+    """Skin-coloured blobs (palm + fingers) over the front of the keys, as hands playing."""
+    out = img.copy()
+    for _ in range(n):
+        u = rng.uniform(0.1, 0.9) * geo.layout.n_white
+        palm = geo.to_image(np.array([[u, 1.15]]))[0]
+        unit = geo.width_px / geo.layout.n_white
+        skin = tuple(float(c) for c in rng.uniform([120, 140, 180], [160, 180, 230]))
+        cv2.ellipse(out, (int(palm[0]), int(palm[1])), (int(3 * unit), int(2.5 * unit)), 0, 0, 360, skin, -1)
+        for f in range(5):
+            tip = geo.to_image(np.array([[u - 2 + f, rng.uniform(0.3, 0.8)]]))[0]
+            cv2.line(out, (int(palm[0]), int(palm[1])), (int(tip[0]), int(tip[1])), skin, max(2, int(0.8 * unit)))
+    return out
+
+
+def add_effects(img: np.ndarray, geo: KeyboardGeometry, rng: np.random.Generator, n_lit: int = 6,
+                pitches: list[int] | None = None) -> np.ndarray:
+    """Falling-note bars above the keys, a glow line above the back edge and lit (coloured) keys."""
+    out = img.copy()
+    polys = geo.key_polygons()
+    lit = rng.choice(pitches or list(polys), n_lit, replace=False)
+    for p in lit:
+        colour = tuple(float(c) for c in rng.uniform(60, 255, 3))
+        cv2.fillPoly(out, [np.round(polys[int(p)] * 4).astype(np.int32)], colour, cv2.LINE_AA, 2)
+        x0, x1 = geo.layout.x_range(int(p))
+        top = -rng.uniform(0.8, 2.5)
+        bar = geo.to_image(np.array([[x0, top], [x1, top], [x1, -0.02], [x0, -0.02]]))
+        cv2.fillPoly(out, [np.round(bar * 4).astype(np.int32)], colour, cv2.LINE_AA, 2)
+    glow = geo.to_image(np.array([[0.0, -0.1], [geo.layout.n_white, -0.1]]))
+    cv2.line(out, tuple(int(v) for v in glow[0]), tuple(int(v) for v in glow[1]), (255, 200, 255), 2, cv2.LINE_AA)
+    return out

@@ -94,10 +94,14 @@ def _scan(assigner: FingerAssigner, notes: Notes, offsets: np.ndarray) -> np.nda
     return np.array([assigner.fit(notes, float(o), targets) for o in offsets])
 
 
-def _peak(scores: np.ndarray, tol: float = 1e-9) -> int:
-    """Index of the best offset; the middle of a flat top, not its first edge."""
-    top = np.flatnonzero(scores >= scores.max() - tol)
-    return int(top[len(top) // 2])
+def _peak(scores: np.ndarray, tol: float = 1e-6) -> int:
+    """Index of the best offset; the earliest of a flat top.
+
+    A finger that stays on its key while the note sounds makes the score flat for
+    offsets up to the note's length *later* than the truth, never earlier (it was
+    not there before it pressed), so the left edge of a plateau is the press.
+    """
+    return int(np.flatnonzero(scores >= scores.max() - tol)[0])
 
 
 def _subsample(notes: Notes, n: int) -> Notes:

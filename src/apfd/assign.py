@@ -138,19 +138,21 @@ class FingerAssigner:
         return probs, seen.sum(axis=1).astype(np.int16), status
 
     def fit(self, notes: Notes, offset: float, targets: KeyTargets | None = None) -> float:
-        """Mean over notes of how well some fingertip sits on the pressed key during the press.
+        """Mean over notes of how well the nearest fingertip sits on the key at its onset.
 
-        Unnormalised (log of the summed Gaussians, floored, averaged over the press
-        frames with the assignment's weights), so it rewards offsets at which a
-        fingertip is on each key while it sounds: the score of the offset search.
+        The score of the offset search: the log Gaussian of the *nearest* fingertip
+        (floored), over the onset frame and its two neighbours (weights 1/4, 1/2, 1/4).
+        Not the paper's normalised confidence, which stays high wherever fingers are
+        bunched; not the press window, whose later frames reward offsets at which the
+        finger has not yet left, i.e. early ones.
         """
         targets = targets if targets is not None else key_targets(notes.pitch, self.keyboard, self.params)
-        frames, valid = self.press_frames(notes, offset)
-        ll = self.log_likelihood(targets, frames)
-        with np.errstate(divide="ignore"):
-            near = np.maximum(np.log(np.exp(ll).sum(axis=2)), LOG_FLOOR)  # [n, W]
-        w = self.frame_weights()[None, :] * valid
-        per_note = np.where(w.sum(axis=1) > 0, (near * w).sum(axis=1) / np.maximum(w.sum(axis=1), 1e-12), LOG_FLOOR)
+        centre = np.rint((notes.onset + offset) * self.fps).astype(np.int64)
+        frames = centre[:, None] + np.array([-1, 0, 1])[None, :]
+        valid = (frames >= 0) & (frames < self.n_frames)
+        ll = self.log_likelihood(targets, np.clip(frames, 0, max(self.n_frames - 1, 0)))
+        nearest = np.where(valid, np.maximum(ll.max(axis=2), LOG_FLOOR), LOG_FLOOR)  # [n, 3]
+        per_note = nearest @ np.array([0.25, 0.5, 0.25])
         return float(per_note[targets.on_keyboard].mean()) if targets.on_keyboard.any() else LOG_FLOOR
 
     def frame_weights(self) -> np.ndarray:

@@ -31,7 +31,7 @@ _BLACK_SEMITONE = np.array([1, 3, 6, 8, 10])
 _WHITE_SEMITONE = np.array([0, 2, 4, 5, 7, 9, 11])
 _MIN_BLACK_KEYS = 7  # fewer matched black keys (about 1.5 octaves) is not evidence of a keyboard
 _PROVISIONAL_BLACK = BLACK_LENGTH  # rectified y of black-key bottoms before refinement
-_SX = 16.0  # rectified samples per white key (x)
+_SX = 32.0  # rectified samples per white key (x)
 _SY = 160.0  # rectified samples per unit of y
 
 
@@ -78,10 +78,14 @@ class _KeyRow:
 
 
 def combine_frames(frames: list[np.ndarray]) -> np.ndarray:
-    """Per-pixel median of the frames' grey levels: removes hands and effects that move."""
+    """Per-pixel median of the frames' brightness: removes hands and effects that move.
+
+    Brightness is the largest colour channel, so a white key lit in colour (a
+    common video effect) stays bright while black keys stay dark.
+    """
     if not frames:
         raise NoKeyboardError("no keyboard found in 0 sampled frames")
-    grey = [f if f.ndim == 2 else cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in frames]
+    grey = [f if f.ndim == 2 else f.max(axis=2) for f in frames]
     if len(grey) == 1:
         return grey[0].copy()
     stack = np.stack(grey)
@@ -101,7 +105,7 @@ def _black_blobs(grey: np.ndarray, bw: float) -> list[_Blob]:
     k = int(round(2.2 * bw)) | 1
     closed = cv2.morphologyEx(grey, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_RECT, (k, 1)))
     hat = cv2.subtract(closed, grey)
-    mask = ((hat.astype(np.int16) > 20) & (hat.astype(np.float32) > 0.45 * closed)).astype(np.uint8)
+    mask = ((hat.astype(np.int16) > 8) & (hat.astype(np.float32) > 0.45 * closed)).astype(np.uint8)
     ow = max(2, int(round(bw / 3)))  # drop thin white-key gaps and stems
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_RECT, (ow, 3)))
     n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=4)
@@ -182,20 +186,16 @@ def _match_pattern(t: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
     """
     d = np.diff(t)
     s0 = float(np.median(d)) / (7.0 / 6.0)
-    scales = s0 * np.exp(np.linspace(np.log(0.6), np.log(1.6), 90))
-    phases = np.arange(0.0, 7.0, 0.01)
-    tt = (t - t[0])
-    best = (np.inf, 0.0, 0.0)
-    for s in scales:
-        u = tt[None, :] / s + phases[:, None]  # (phase, blob)
-        r = _pattern_residual(u)
-        cost = np.minimum(r, 0.25) ** 2
-        tot = cost.sum(axis=1)
-        k = int(np.argmin(tot))
-        if tot[k] < best[0]:
-            best = (float(tot[k]), float(s), float(phases[k]))
-    _, s, ph = best
-    u = tt / s + ph
+    scales = s0 * np.exp(np.linspace(np.log(0.6), np.log(1.6), 300))
+    # hypotheses: one of the middle blobs is a black key of some class (5 phases each)
+    mid = len(t) // 2
+    anchors = [a for a in (mid - 1, mid, mid + 1) if 0 <= a < len(t)]
+    rel = np.array([t - t[a] for a in anchors for _ in _BLACK_CENTRES])  # (hyp, blob)
+    base = np.array([c for _ in anchors for c in _BLACK_CENTRES])[:, None]
+    u_all = rel[None, :, :] / scales[:, None, None] + base[None, :, :]  # (scale, hyp, blob)
+    cost = (np.minimum(_pattern_residual(u_all), 0.25) ** 2).sum(axis=2)
+    si, hi = np.unravel_index(int(np.argmin(cost)), cost.shape)
+    u = u_all[si, hi]
     for _ in range(3):
         idx = _nearest_black(u)
         uc = 7.0 * (idx // 5) + _BLACK_CENTRES[idx % 5]
@@ -401,8 +401,8 @@ def _refine_back(rect: _Rectified, row: _KeyRow) -> float:
     inside = prof[_rect_rows(0.1, 0.25, v_a)]
     if inside.size == 0:
         return 0.0
-    level = 0.5 * float(np.median(inside))
     start = int(round((0.1 - v_a) * _SY))
+    level = 0.5 * (float(np.median(inside)) + float(prof[:start].min()))
     hit = _first_below(prof, start, -1, level)
     return 0.0 if hit is None else v_a + hit / _SY
 
@@ -421,9 +421,10 @@ def _refine_front(rect: _Rectified, row: _KeyRow, back: float) -> float:
     if prof is None or len(prof) < 10:
         return back + bl / 0.63
     n_in = max(3, int(0.12 * bl * _SY))
-    level = 0.5 * float(np.median(prof[:n_in]))
+    inside = float(np.median(prof[:n_in]))
+    level = 0.5 * (inside + float(prof.min()))
     hit = _first_below(prof, 0, +1, level)
-    if hit is not None:
+    if hit is not None and prof.min() < 0.6 * inside:
         return v_a + hit / _SY
     sm = np.convolve(prof, np.ones(3) / 3, mode="same")
     d = sm[2:] - sm[:-2]
@@ -535,37 +536,63 @@ def _find_extent(rect: _Rectified, row: _KeyRow, back: float, front: float, blac
     """Follow white keys outwards from the black-key row until the keyboard ends or the frame does."""
     lo = int(np.floor(row.u_centre.min()))
     hi = int(np.ceil(row.u_centre.max()))
+    # black keys cut by the frame can put the first white keys outside it
+    cut_lo = cut_hi = False
+    while hi - lo > 1 and _key_brightness(rect, lo, back, front)[1] < 0.5:
+        lo, cut_lo = lo + 1, True
+    while hi - lo > 1 and _key_brightness(rect, hi - 1, back, front)[1] < 0.5:
+        hi, cut_hi = hi - 1, True
     inner = [_key_brightness(rect, j, back, front)[0] for j in range(lo, hi)]
-    ref = float(np.median(inner))
-    left, right = lo, hi
-    left_cut = right_cut = False
-    while True:  # candidate key left - 1
-        j = left - 1
-        bright, vis = _key_brightness(rect, j, back, front)
-        if vis < 0.5:
-            left_cut = vis > 0.0 or _outside(rect, j)
-            break
-        bk = _black_between(left)
-        if bright < 0.6 * ref or (bk is not None and not _black_present(rect, bk, back, black_end, ref)):
-            break
-        left = j
-        if vis < 0.99:
-            left_cut = True
-            break
-    while True:  # candidate key right
-        j = right
-        bright, vis = _key_brightness(rect, j, back, front)
-        if vis < 0.5:
-            right_cut = vis > 0.0 or _outside(rect, j)
-            break
-        bk = _black_between(j)
-        if bright < 0.6 * ref or (bk is not None and not _black_present(rect, bk, back, black_end, ref)):
-            break
-        right = j + 1
-        if vis < 0.99:
-            right_cut = True
-            break
-    return _Extent(left, right, left_cut, right_cut)
+    left, left_cut = _walk(rect, lo, -1, inner[:3], back, front, black_end)
+    right, right_cut = _walk(rect, hi, +1, inner[::-1][:3], back, front, black_end)
+    return _Extent(left, right, left_cut or cut_lo, right_cut or cut_hi)
+
+
+def _walk(rect: _Rectified, edge: int, step: int, near: list[float], back: float, front: float,
+          black_end: float) -> tuple[int, bool]:
+    """Extend the keyboard boundary ``edge`` by white keys in direction ``step`` (-1 left, +1 right).
+
+    A key is added while its front is about as bright as the keys just inside
+    (light often falls off towards the ends, so the reference moves along) and
+    the black key the pattern puts beside it is there. Up to two keys that fail
+    (lit in colour, under a hand) are accepted when the two keys beyond them
+    pass. Returns the boundary and whether the frame edge stopped the walk.
+    """
+    near = list(near)
+    while True:
+        verdict = _key_verdict(rect, edge, step, near, back, front, black_end)
+        if verdict == "key":
+            edge += step
+            continue
+        if verdict in ("cut", "partial"):
+            return edge + (step if verdict == "partial" else 0), True
+        for skip in (1, 2):  # look past one or two odd keys
+            e2 = edge + skip * step
+            if _key_verdict(rect, e2, step, near, back, front, black_end, dry=True) == "key" and \
+                    _key_verdict(rect, e2 + step, step, near, back, front, black_end, dry=True) == "key":
+                edge = e2
+                break
+        else:
+            return edge, False
+
+
+def _key_verdict(rect: _Rectified, edge: int, step: int, near: list[float], back: float, front: float,
+                 black_end: float, dry: bool = False) -> str:
+    """Whether the white key beyond boundary ``edge`` is a key ('key'), partly outside the frame
+    ('partial': at least half visible, 'cut': less), or not part of the keyboard ('end')."""
+    j = edge - 1 if step < 0 else edge
+    bright, vis = _key_brightness(rect, j, back, front)
+    if vis < 0.5:
+        return "cut" if (vis > 0.0 or _outside(rect, j)) else "end"
+    ref = float(np.median(near[-3:]))
+    bk = _black_between(edge) if step < 0 else _black_between(j)
+    if bright < 0.6 * ref or (bk is not None and not _black_present(rect, bk, back, black_end, ref)):
+        return "end"
+    if vis < 0.99:
+        return "partial"
+    if not dry:
+        near.append(bright)
+    return "key"
 
 
 def _outside(rect: _Rectified, j: int) -> bool:
@@ -601,6 +628,12 @@ def _choose_layout(ext: _Extent, pitch_range: tuple[int, int] | None) -> Keyboar
         for c in cands:
             if STANDARD_LOWEST.get(c.n_keys) == c.lowest_pitch:
                 return c
+        # an end key or two missed (e.g. lit, under a hand): the one placement inside a standard size
+        for size in (88, 76, 61, 49):
+            std = KeyboardLayout(STANDARD_LOWEST[size], size)
+            fits = [c for c in cands if std.lowest_pitch <= c.lowest_pitch and c.highest_pitch <= std.highest_pitch]
+            if len(fits) == 1 and n_white >= std.n_white - 6:
+                return fits[0]
     if pitch_range is not None:
         pmin, pmax = pitch_range
 
@@ -632,10 +665,12 @@ def detect_keyboard(frames: list[np.ndarray], pitch_range: tuple[int, int] | Non
         raise NoKeyboardError(f"no keyboard found in {n} sampled frames")
     umin, umax = float(row.u_centre.min()), float(row.u_centre.max())
     span = umax - umin
-    rect = _rectify(grey, hmat, (umin - span - 10, umax + span + 10), (-0.4, 2.0))
-    back = _refine_back(rect, row)
-    front = _refine_front(rect, row, back)
-    ext = _find_extent(rect, row, back, front, _PROVISIONAL_BLACK)
+    u_range, v_range = (umin - span - 10, umax + span + 10), (-0.4, 2.0)
+    rect, back, front, ext = _measure(grey, hmat, row, u_range, v_range)
+    better = _refit_on_gaps(hmat, rect, ext, back, front)
+    if better is not None:
+        hmat = better
+        rect, back, front, ext = _measure(grey, hmat, row, u_range, v_range)
     if ext.right - ext.left < 3:
         raise NoKeyboardError(f"no keyboard found in {n} sampled frames")
     if not _looks_like_keys(rect, row, back, front):
@@ -646,6 +681,110 @@ def detect_keyboard(frames: list[np.ndarray], pitch_range: tuple[int, int] | Non
     if not _plausible_quad(corners, ext.right - ext.left):
         raise NoKeyboardError(f"no keyboard found in {n} sampled frames")
     return KeyboardGeometry(corners, layout)
+
+
+def _measure(grey: np.ndarray, hmat: np.ndarray, row: _KeyRow, u_range: tuple[float, float],
+             v_range: tuple[float, float]) -> tuple[_Rectified, float, float, _Extent]:
+    """Rectify with ``hmat`` and find the back edge, the front edge and the two ends."""
+    rect = _rectify(grey, hmat, u_range, v_range)
+    back = _refine_back(rect, row)
+    front = _refine_front(rect, row, back)
+    return rect, back, front, _find_extent(rect, row, back, front, _PROVISIONAL_BLACK)
+
+
+def _refit_on_gaps(hmat: np.ndarray, rect: _Rectified, ext: _Extent, back: float, front: float) -> np.ndarray | None:
+    """Refit the homography on the gaps between white keys, which lie on the key plane.
+
+    Black-key tops stand above that plane, so seen off-axis they are displaced
+    outwards (parallax, ~1 % at the ends of a wide shot); the white-key gaps are
+    not. Gaps are measured in the front part of every key and, where no black
+    key is in the way (E|F, B|C), also at the back; they are tracked from the
+    middle outwards because lens distortion moves them smoothly away from the
+    first model towards the ends.
+    """
+    ln = front - back
+    bands = [((back + 0.7 * ln, back + 0.8 * ln), None), ((back + 0.82 * ln, back + 0.94 * ln), None),
+             ((back + 0.08 * ln, back + 0.3 * ln), (0, 3))]
+    src, dst = [], []
+    for (v_a, v_b), classes in bands:
+        js = [j for j in range(ext.left + 1, ext.right) if classes is None or j % 7 in classes]
+        v = 0.5 * (v_a + v_b)
+        for j, u in _track_gaps(rect, js, v_a, v_b, 1.0 if classes is None else 3.5).items():
+            src.append([j, v])
+            dst.append(cv2.perspectiveTransform(np.array([[[u, v]]], np.float64), hmat)[0, 0])
+    if len(src) < 16:
+        return None
+    src_a, dst_a = np.array(src, np.float64), np.array(dst, np.float64)
+    ends = np.array([[[ext.left, back], [ext.right, back], [ext.right, front], [ext.left, front]]], np.float64)
+    c0 = cv2.perspectiveTransform(ends, hmat)[0]
+    unit = float(np.linalg.norm(c0[1] - c0[0]) / max(1, ext.right - ext.left))
+    h1, mask = cv2.findHomography(src_a, dst_a, cv2.RANSAC, max(1.0, 0.1 * unit))
+    if h1 is None or mask.sum() < max(16, 0.5 * len(src)):
+        return None
+    inl = mask.ravel().astype(bool)
+    h1, _ = cv2.findHomography(src_a[inl], dst_a[inl], 0)
+    h1 = _fit_near_minimax(src_a[inl], dst_a[inl], h1)
+    # the gaps may only correct the black-key model (parallax, distortion), not replace it
+    c1 = cv2.perspectiveTransform(ends, h1)[0]
+    if np.linalg.norm(c1 - c0, axis=1).max() > 0.6 * unit:
+        return None
+    return h1
+
+
+def _track_gaps(rect: _Rectified, js: list[int], v_a: float, v_b: float, spacing: float) -> dict[int, float]:
+    """Gap positions for boundaries ``js``, tracked outwards from the middle (j -> rectified x)."""
+    if not js:
+        return {}
+    mid = len(js) // 2
+    found: dict[int, float] = {}
+    for order in (js[mid:], js[:mid][::-1]):
+        recent: list[float] = [found[js[mid]] - js[mid]] if js[mid] in found else []
+        for j in order:
+            pred = float(np.median(recent[-3:])) if recent else 0.0
+            width = 0.3 if recent else 0.35
+            u = _gap_position(rect, j + pred, width, v_a, v_b)
+            if u is None or (recent and abs(u - j - pred) > 0.12 * spacing):
+                continue
+            found[j] = u
+            recent.append(u - j)
+    return found
+
+
+def _fit_near_minimax(src: np.ndarray, dst: np.ndarray, h0: np.ndarray) -> np.ndarray:
+    """Refine a homography to keep its largest residuals small (L6 norm); ``src`` are inliers.
+
+    Lens distortion bends the key row, which no homography follows; a
+    least-squares fit then lets the ends (the corners) drift by several pixels,
+    while a near-minimax fit spreads the error evenly over the keyboard.
+    """
+    from scipy.optimize import least_squares
+
+    def project(p: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        m = np.append(p, 1.0).reshape(3, 3)
+        return cv2.perspectiveTransform(pts[None], m)[0]
+
+    p0 = (h0 / h0[2, 2]).ravel()[:8]
+    scale = max(0.5, float(np.median(np.linalg.norm(project(p0, src) - dst, axis=1))))
+    res = least_squares(lambda p: (((project(p, src) - dst) / scale) ** 3).ravel(), p0, method="lm", max_nfev=400)
+    return np.append(res.x, 1.0).reshape(3, 3)
+
+
+def _gap_position(rect: _Rectified, u_c: float, half: float, v_a: float, v_b: float) -> float | None:
+    """Rectified x of the dark line between two white keys, searched within ``half`` of ``u_c``."""
+    p, ok = rect.patch(u_c - half, u_c + half, v_a, v_b)
+    if p.shape[0] < 2 or p.shape[1] < 7 or not ok.all():
+        return None
+    prof = p.mean(axis=0)
+    k = int(np.argmin(prof))
+    if not 1 <= k < len(prof) - 1:
+        return None
+    if prof[k] > 0.93 * float(np.median(prof)):
+        return None
+    a, b, c = prof[k - 1], prof[k], prof[k + 1]
+    den = a - 2 * b + c
+    off = 0.5 * (a - c) / den if den > 0 else 0.0
+    c0 = max(0, rect.col(u_c - half))
+    return rect.u0 + (c0 + k + off) / _SX
 
 
 def _plausible_quad(c: np.ndarray, n_white: int) -> bool:
@@ -671,7 +810,7 @@ def _looks_like_keys(rect: _Rectified, row: _KeyRow, back: float, front: float) 
         p, v = rect.patch(c - 0.12, c + 0.12, back + 0.2 * bl, back + 0.7 * bl)
         if v.any():
             dark.append(float(np.median(p[v])))
-    return bool(dark) and white > 40 and float(np.median(dark)) < 0.6 * white
+    return bool(dark) and white > 20 and float(np.median(dark)) < 0.6 * white
 
 
 def detect_keyboard_in_video(path: Path, n_frames: int = 24, seed: int = 0,

@@ -15,7 +15,8 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from apfd.hands.landmarks import LANDMARK_OUTPUTS, PALM_OUTPUTS, LandmarkModel, ModelFn, Runner
+from apfd.hands.landmarks import (LANDMARK_OUTPUTS, PALM_OUTPUTS, LandmarkModel, LandmarkResult,
+                                  ModelFn, Runner)
 from apfd.hands.palm import PALM_INPUT, PalmDetections, decode, iou_matrix, weighted_nms
 from apfd.hands.roi import Roi, box_from_landmarks, roi_from_landmarks, roi_from_palm
 from apfd.keys import KeyboardGeometry
@@ -122,10 +123,10 @@ def tile_input(image_bgr: np.ndarray, tile: Tile, size: int, out: np.ndarray) ->
     out[...] = 0.0
     if x1 <= x0 or y1 <= y0:
         return
-    dx0 = int(round((x0 - tile.x0) * k))
-    dy0 = int(round((y0 - tile.y0) * k))
-    dw = max(1, min(size - dx0, int(round((x1 - x0) * k))))
-    dh = max(1, min(size - dy0, int(round((y1 - y0) * k))))
+    dx0 = min(size - 1, max(0, int(round((x0 - tile.x0) * k))))
+    dy0 = min(size - 1, max(0, int(round((y0 - tile.y0) * k))))
+    dw = min(size, max(dx0 + 1, int(round((x1 - tile.x0) * k)))) - dx0
+    dh = min(size, max(dy0 + 1, int(round((y1 - tile.y0) * k)))) - dy0
     patch = cv2.resize(image_bgr[y0:y1, x0:x1], (dw, dh), interpolation=cv2.INTER_AREA)
     rgb = cv2.cvtColor(patch, cv2.COLOR_BGR2RGB)
     out[dy0 : dy0 + dh, dx0 : dx0 + dw] = rgb * (1.0 / 255.0)
@@ -165,6 +166,29 @@ def default_runner(which: str) -> Runner:
     return Runner(models.load_session(models.LANDMARK_MODEL), LANDMARK_OUTPUTS)
 
 
+def chirality(landmarks: np.ndarray) -> float:
+    """Sine of the angle from the hand's axis (wrist -> middle MCP) to index -> pinky MCP.
+
+    Seen from above with the palm down, a right hand has its thumb on the
+    left of its axis, so the value is positive for right hands and negative
+    for left ones; it matched piano-hands' labels 99.5 % of the time.
+    """
+    v1 = landmarks[9, :2] - landmarks[0, :2]
+    v2 = landmarks[17, :2] - landmarks[5, :2]
+    n = float(np.linalg.norm(v1) * np.linalg.norm(v2))
+    return float(v1[0] * v2[1] - v1[1] * v2[0]) / n if n > 0 else 0.0
+
+
+def right_score(landmarks: np.ndarray, handedness: float) -> float:
+    """Evidence for a right hand (> 0) from chirality, the model's handedness breaking ties.
+
+    The model's handedness alone was right 98.2 % of the time on piano-hands,
+    chirality 99.5 %; giving handedness half weight corrects no chirality
+    errors there but decides when the hand is seen edge-on.
+    """
+    return chirality(landmarks) + 0.5 * (2.0 * handedness - 1.0)
+
+
 def label_hands(hands: list[Hand], max_hands: int = 2) -> list[Hand]:
     """Keep the best ``max_hands``; if two share a label the leftmost is 'L' (the paper's rule)."""
     hands = sorted(hands, key=lambda h: -h.score)[:max_hands]
@@ -174,18 +198,25 @@ def label_hands(hands: list[Hand], max_hands: int = 2) -> list[Hand]:
     return hands
 
 
+#: Region variants (size factor, angle or None = keep) tried for a palm whose
+#: region shows no hand: palm boxes of dim or partly hidden hands are often
+#: too small, and hands on a keyboard point up.
+RETRY_VARIANTS: tuple[tuple[float, float | None], ...] = ((1.6, None), (1.0, 0.0), (1.6, 0.0))
+
+
 class HandDetector:
     """Finds up to two labelled hands in a BGR image.
 
     ``min_score`` is the palm score that starts a landmark run; ``min_presence``
     is the landmark model's hand-presence probability a hand must reach.
-    The landmark model's handedness is read on the crop fed to it: on the
-    mirrored crop (the default) a value above 0.5 means a *left* hand in these
-    top-down views (measured on piano-hands), on the unmirrored crop a right hand.
+    Labels come from :func:`right_score`; ``Hand.handedness`` is the model's
+    probability of a right hand (read on the unmirrored crop, where it matched
+    the labels of piano-hands; on the mirrored crop it is inverted).
     """
 
     def __init__(self, min_score: float = 0.5, min_presence: float = 0.5, nms_iou: float = 0.3,
-                 max_candidates: int = 6, dedupe_iou: float = 0.4, refine: bool = True,
+                 max_candidates: int = 6, dedupe_iou: float = 0.4, refine: int = 2,
+                 refine_presence: float = 0.05, retry: bool = True,
                  mirror: bool = False, palm_model: ModelFn | None = None,
                  landmark_model: ModelFn | None = None, box_margin: float = 0.05,
                  tile_sides: Sequence[float] | None = None, tile_overlap: float = 0.5) -> None:
@@ -197,6 +228,8 @@ class HandDetector:
         self.max_candidates = max_candidates
         self.dedupe_iou = dedupe_iou
         self.refine = refine
+        self.refine_presence = refine_presence
+        self.retry = retry
         self.box_margin = box_margin
 
     def palm_rois(self, image_bgr: np.ndarray, keyboard: KeyboardGeometry | None = None) -> list[Roi]:
@@ -207,22 +240,55 @@ class HandDetector:
         return [roi_from_palm(dets.boxes[i], dets.keypoints[i]) for i in order]
 
     def hands_from_rois(self, image_bgr: np.ndarray, rois: Sequence[Roi]) -> list[Hand]:
-        """Landmark the regions, drop absent hands, refine once and remove duplicates."""
-        res = self.landmarks(image_bgr, rois)
+        """Landmark the regions, re-centre them on their landmarks, drop absent hands.
+
+        A palm region is often off-centre or too small, so every candidate that
+        shows a trace of a hand is landmarked again from its own landmarks'
+        region (``refine`` times); a candidate still not seen as a hand is
+        retried with the :data:`RETRY_VARIANTS` of its region (larger, upright).
+        """
+        res = self._refined(image_bgr, list(rois))
+        failed = np.flatnonzero(res.presence < self.min_presence)
+        if self.retry and failed.size:
+            variants = [Roi(rois[i].cx, rois[i].cy, rois[i].size * k, rois[i].angle if a is None else a)
+                        for i in failed for k, a in RETRY_VARIANTS]
+            res2 = self._refined(image_bgr, variants)
+            pres = res2.presence.reshape(len(failed), len(RETRY_VARIANTS))
+            best = pres.argmax(1)
+            for j, i in enumerate(failed):
+                v = j * len(RETRY_VARIANTS) + best[j]
+                if res2.presence[v] > res.presence[i]:
+                    res.landmarks[i] = res2.landmarks[v]
+                    res.presence[i] = res2.presence[v]
+                    res.handedness[i] = res2.handedness[v]
         keep = np.flatnonzero(res.presence >= self.min_presence)
-        if self.refine and keep.size:
-            res2 = self.landmarks(image_bgr, [roi_from_landmarks(res.landmarks[i]) for i in keep])
-            better = res2.presence >= res.presence[keep]
-            for j, i in enumerate(keep):
-                if better[j]:
-                    res.landmarks[i] = res2.landmarks[j]
-                    res.presence[i] = res2.presence[j]
-                    res.handedness[i] = res2.handedness[j]
         hands = [self._hand(res.landmarks[i], res.presence[i], res.handedness[i]) for i in keep]
         return dedupe(hands, self.dedupe_iou)
 
+    def _refined(self, image_bgr: np.ndarray, rois: list[Roi]) -> LandmarkResult:
+        res = self.landmarks(image_bgr, rois)
+        for _ in range(self.refine):
+            idx = np.flatnonzero(res.presence >= self.refine_presence)
+            if not idx.size:
+                break
+            res2 = self.landmarks(image_bgr, [roi_from_landmarks(res.landmarks[i]) for i in idx])
+            better = res2.presence >= res.presence[idx]
+            sel = idx[better]
+            res.landmarks[sel] = res2.landmarks[better]
+            res.presence[sel] = res2.presence[better]
+            res.handedness[sel] = res2.handedness[better]
+        return res
+
+    def follow(self, image_bgr: np.ndarray, rois: Sequence[Roi]) -> list[Hand | None]:
+        """One landmark pass per tracked region (same order); None where the hand is gone."""
+        res = self.landmarks(image_bgr, rois)
+        return [self._hand(res.landmarks[i], res.presence[i], res.handedness[i])
+                if res.presence[i] >= self.min_presence else None for i in range(len(rois))]
+
     def _hand(self, lms: np.ndarray, presence: float, handedness: float) -> Hand:
-        right = (handedness > 0.5) != self.landmarks.mirror
+        if self.landmarks.mirror:
+            handedness = 1.0 - handedness
+        right = right_score(lms, handedness) > 0
         return Hand("R" if right else "L", float(presence),
                     box_from_landmarks(lms, self.box_margin), lms.astype(np.float32),
                     float(handedness), float(presence))

@@ -12,6 +12,7 @@ landmark model to see a hand where the skeleton is.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -28,7 +29,7 @@ FINGERS = ((5, 6, 7, 8), (9, 10, 11, 12), (13, 14, 15, 16), (17, 18, 19, 20))
 TIPS = (4, 8, 12, 16, 20)
 
 #: Resting tip depth (rectified y) per finger 1..5 when the hand plays white keys.
-REST_Y = np.array([0.93, 0.75, 0.71, 0.74, 0.80])
+REST_Y = np.array([0.90, 0.75, 0.71, 0.74, 0.80])
 #: How far a released finger hovers toward the front (rectified y).
 LIFT_Y = 0.035
 
@@ -44,11 +45,11 @@ class HandShape:
 
     scale: float = 1.0
     #: thumb CMC and the MCP knuckles of fingers 2-5
-    cmc: tuple[float, float] = (0.75, -1.05)
+    cmc: tuple[float, float] = (0.9, -0.95)
     mcp: tuple[tuple[float, float], ...] = ((3.75, -1.22), (3.95, -0.41), (3.75, 0.42), (3.35, 1.18))
     #: straight length MCP -> tip of fingers 2-5, and thumb CMC->MCP->IP->tip
     length: tuple[float, ...] = (3.3, 3.65, 3.45, 2.75)
-    thumb_segments: tuple[float, float, float] = (2.0, 1.55, 1.35)
+    thumb_segments: tuple[float, float, float] = (1.75, 1.45, 1.2)
     #: finger radius at the knuckle and at the tip
     radius: tuple[tuple[float, float], ...] = ((0.47, 0.38), (0.42, 0.35), (0.43, 0.35), (0.41, 0.34),
                                                (0.37, 0.30))
@@ -58,7 +59,7 @@ class HandShape:
     def natural_tip(self, finger: int) -> np.ndarray:
         """Where a relaxed, curved finger's tip lies in (u, v) on the keys."""
         if finger == 1:
-            return np.array([4.55, -2.3])
+            return np.array([4.35, -2.15])
         u, v = self.mcp[finger - 2]
         spread = (-0.2, -0.05, 0.1, 0.3)[finger - 2]
         return np.array([u + 0.8 * self.length[finger - 2], v + spread])
@@ -72,10 +73,12 @@ class Skin:
     sleeve: tuple[int, int, int]
 
     def shade(self, k: float) -> tuple[int, int, int]:
-        return tuple(int(np.clip(c * k, 0, 255)) for c in self.base)  # type: ignore[return-value]
+        b, g, r = (min(255, max(0, int(c * k))) for c in self.base)
+        return b, g, r
 
     def toward(self, target: Sequence[float], a: float) -> tuple[int, int, int]:
-        return tuple(int(np.clip(c + a * (t - c), 0, 255)) for c, t in zip(self.base, target))  # type: ignore[return-value]
+        b, g, r = (min(255, max(0, int(c + a * (t - c)))) for c, t in zip(self.base, target))
+        return b, g, r
 
 
 SKINS = ((150, 178, 228), (128, 160, 212), (104, 140, 190), (86, 118, 166), (64, 90, 136))
@@ -164,7 +167,7 @@ class FingerPlan:
                 x = (1 - w) * anchors[a][0] + w * anchors[b][0]
             else:
                 c = below[-1] if below else above[0]
-                gap = 1.0 if 1 not in (c, f) else 1.25  # the thumb sits a little apart
+                gap = 1.0 if 1 not in (c, f) else 1.1  # the thumb sits a little apart
                 x = anchors[c][0] + self.direction * (f - c) * gap
             pos[f - 1] = (x, max(REST_Y[f - 1] + depth, 0.45))
         return pos
@@ -332,7 +335,7 @@ def solve_skeleton(tips_px: np.ndarray, press: np.ndarray, side: str, shape: Han
 
 
 def _elbow(wrist: np.ndarray, shoulder: np.ndarray, k: float) -> np.ndarray:
-    """A point ~11 key widths (a forearm) from the wrist toward the shoulder."""
+    """A point 12 key widths (a forearm, ~28 cm) from the wrist toward the shoulder."""
     d = shoulder - wrist
     return wrist + d / (np.linalg.norm(d) + 1e-9) * 12.0 * k
 
@@ -348,15 +351,19 @@ def _p(pt: np.ndarray) -> tuple[int, int]:
 
 
 def _capsule(img: np.ndarray, a: np.ndarray, b: np.ndarray, ra: float, rb: float,
-             colour: tuple[int, int, int]) -> None:
+             colour: tuple[int, int, int] | int) -> None:
     """Filled tapered segment: two discs joined by their tangent quad."""
-    d = b - a
-    n = np.array([-d[1], d[0]]) / (np.linalg.norm(d) + 1e-9)
-    quad = np.array([a + n * ra, b + n * rb, b - n * rb, a - n * ra])
-    cv2.fillConvexPoly(img, np.round(quad * _ONE).astype(np.int32), colour, cv2.LINE_AA, _SHIFT)
-    for c, r in ((a, ra), (b, rb)):
-        if r > 0.3:
-            cv2.circle(img, _p(c), int(round(r * _ONE)), colour, -1, cv2.LINE_AA, _SHIFT)
+    ax, ay, bx, by = float(a[0]), float(a[1]), float(b[0]), float(b[1])
+    ln = math.hypot(bx - ax, by - ay) + 1e-9
+    nx, ny = -(by - ay) / ln, (bx - ax) / ln
+    o = _ONE
+    quad = np.array([[(ax + nx * ra) * o, (ay + ny * ra) * o], [(bx + nx * rb) * o, (by + ny * rb) * o],
+                     [(bx - nx * rb) * o, (by - ny * rb) * o], [(ax - nx * ra) * o, (ay - ny * ra) * o]])
+    cv2.fillConvexPoly(img, quad.astype(np.int32), colour, cv2.LINE_AA, _SHIFT)
+    if ra > 0.3:
+        cv2.circle(img, (int(ax * o), int(ay * o)), int(ra * o), colour, -1, cv2.LINE_AA, _SHIFT)
+    if rb > 0.3:
+        cv2.circle(img, (int(bx * o), int(by * o)), int(rb * o), colour, -1, cv2.LINE_AA, _SHIFT)
 
 
 def _poly(img: np.ndarray, pts: np.ndarray, colour: tuple[int, int, int]) -> None:
@@ -381,28 +388,22 @@ def _palm_outline(s: Skeleton, grow: float) -> np.ndarray:
         j[9] + along * (r[9] * 0.8 + grow),
         j[5] + along * (r[5] * 0.6 + grow) - across * r[5] * 0.4,
         j[5] - across * (r[5] + grow),
-        0.55 * j[5] + 0.45 * j[2] - across * grow,
-        j[1] - across * (r[1] * 0.6 + grow),
+        0.6 * j[5] + 0.4 * j[2] - along * r[5] * 0.5 - across * grow,  # web of the thumb
+        j[2] - across * (r[2] * 0.9 + grow) - along * r[2] * 0.5,  # thenar bulge over the metacarpal
+        j[1] - across * (r[1] * 0.8 + grow),
     ]
     return np.array(pts)
 
 
-def _finger_chain(s: Skeleton) -> list[tuple[int, int]]:
-    return [(1, 2), (2, 3), (3, 4)] + [(a, b) for idx in FINGERS for a, b in zip(idx, idx[1:])]
+_CHAIN = [(1, 2), (2, 3), (3, 4)] + [(a, b) for idx in FINGERS for a, b in zip(idx, idx[1:])]
 
 
-def hand_silhouette(mask: np.ndarray, s: Skeleton, value: int = 255, grow: float = 0.0) -> None:
-    """Draw the hand and forearm as one flat shape (for shadows and tests)."""
-    _forearm(mask, s, (value, value, value) if mask.ndim == 3 else value, grow)  # type: ignore[arg-type]
-    col = (value, value, value) if mask.ndim == 3 else value
-    _poly(mask, _palm_outline(s, grow), col)  # type: ignore[arg-type]
-    for a, b in _finger_chain(s):
-        _capsule(mask, s.joints[a], s.joints[b], s.radii[a] + grow, s.radii[b] + grow, col)  # type: ignore[arg-type]
-
-
-def _forearm(img: np.ndarray, s: Skeleton, colour: tuple[int, int, int], grow: float) -> None:
-    w, e = s.joints[WRIST], s.elbow
-    _capsule(img, w, e, s.wrist_half_width * 0.92 + grow, s.forearm_half_width + grow, colour)
+def hand_silhouette(mask: np.ndarray, s: Skeleton, value: int = 255) -> None:
+    """Draw hand and forearm as one flat shape into a one-channel mask (for shadows)."""
+    _capsule(mask, s.joints[WRIST], s.elbow, s.wrist_half_width * 0.92, s.forearm_half_width, value)
+    cv2.fillPoly(mask, [np.round(_palm_outline(s, 0.0) * _ONE).astype(np.int32)], value, cv2.LINE_AA, _SHIFT)
+    for a, b in _CHAIN:
+        _capsule(mask, s.joints[a], s.joints[b], s.radii[a], s.radii[b], value)
 
 
 def draw_hand(img: np.ndarray, s: Skeleton, skin: Skin, press: np.ndarray | None = None) -> None:
@@ -416,41 +417,41 @@ def draw_hand(img: np.ndarray, s: Skeleton, skin: Skin, press: np.ndarray | None
     outline = skin.shade(0.62)
     body = skin.base
     light = skin.toward((255, 255, 255), 0.22)
+    ow = max(0.7, 0.04 * s.wrist_half_width)  # outline width, ~1.2 px at 1280 x 720
     # forearm, ending in a sleeve
     w, e = j[WRIST], s.elbow
     cuff = w + (e - w) * 0.5
-    _capsule(img, w, e, s.wrist_half_width * 0.92 + 1.2, s.forearm_half_width + 1.2, outline)
+    _capsule(img, w, e, s.wrist_half_width * 0.92 + ow, s.forearm_half_width + ow, outline)
     _capsule(img, w, e, s.wrist_half_width * 0.92, s.forearm_half_width, skin.shade(0.9))
     _capsule(img, w + (e - w) * 0.12, cuff, s.wrist_half_width * 0.3, s.forearm_half_width * 0.35,
              skin.shade(0.98))
     _capsule(img, cuff, e + (e - w) * 0.6, s.forearm_half_width * 1.18, s.forearm_half_width * 1.4, skin.sleeve)
     # thumb below the palm
-    chain_thumb = [(1, 2), (2, 3), (3, 4)]
-    chain_fingers = [(a, b) for idx in FINGERS for a, b in zip(idx, idx[1:])]
+    chain_thumb, chain_fingers = _CHAIN[:3], _CHAIN[3:]
     for a, b in chain_thumb:
-        _capsule(img, j[a], j[b], r[a] + 1.2, r[b] + 1.2, outline)
+        _capsule(img, j[a], j[b], r[a] + ow, r[b] + ow, outline)
     for a, b in chain_thumb:
         _capsule(img, j[a], j[b], r[a], r[b], body)
     # palm
-    _poly(img, _palm_outline(s, 1.2), outline)
+    _poly(img, _palm_outline(s, ow), outline)
     _poly(img, _palm_outline(s, 0.0), body)
     # fingers: outline of all first, then bodies, so neighbours touch cleanly
     for a, b in chain_fingers:
-        _capsule(img, j[a], j[b], r[a] + 1.2, r[b] + 1.2, outline)
+        _capsule(img, j[a], j[b], r[a] + ow, r[b] + ow, outline)
     for i, (a, b) in enumerate(chain_fingers):
         k = 1.0 - 0.05 * press[1 + i // 3]
         _capsule(img, j[a], j[b], r[a], r[b], skin.shade(k))
     # ridges (top light) and tendons over the back of the hand
-    for a, b in chain_thumb + chain_fingers:
+    for a, b in _CHAIN:
         _capsule(img, j[a], j[b], r[a] * 0.38, r[b] * 0.32, light)
     for idx in FINGERS:
-        _capsule(img, 0.7 * j[WRIST] + 0.3 * j[idx[0]], j[idx[0]], r[idx[0]] * 0.16, r[idx[0]] * 0.22,
-                 skin.toward((255, 255, 255), 0.1))
+        _capsule(img, 0.6 * j[WRIST] + 0.4 * j[idx[0]], j[idx[0]], r[idx[0]] * 0.14, r[idx[0]] * 0.2,
+                 skin.toward((255, 255, 255), 0.06))
     # knuckles, joint creases and nails
     crease = skin.shade(0.78)
     for idx in FINGERS:
         mcp, pip, dip, tip = (j[i] for i in idx)
-        cv2.circle(img, _p(mcp), int(r[idx[0]] * 0.55 * _ONE), skin.toward((255, 255, 255), 0.3),
+        cv2.circle(img, _p(mcp), int(r[idx[0]] * 0.5 * _ONE), skin.toward((255, 255, 255), 0.16),
                    -1, cv2.LINE_AA, _SHIFT)
         for jt, nxt, rad in ((pip, dip, r[idx[1]]), (dip, tip, r[idx[2]])):
             d = nxt - jt

@@ -23,6 +23,7 @@ from apfd.synth.hands import FingerPlan, HandShape, Skeleton, Skin, draw_hand, h
     random_skin, solve_skeleton
 from apfd.synth.score import Note
 
+_NOISE_PAD = 64
 #: Key length in white-key widths (150 mm / 23.5 mm).
 KEY_ASPECT = 6.4
 AUDIO_RATE = 44100
@@ -309,8 +310,8 @@ class FrameRenderer:
         self.performer = Performer.create(notes, self.cam, options, seed)
         self.notes = notes
         self.lut = _lut(options)
-        self._noise = np.empty((options.height, options.width, 3), np.int16)
-        cv2.setRNGSeed(int(seed) & 0x7FFFFFFF)
+        self._rng = np.random.default_rng([seed, 0x9015E])
+        self._noise = self._noise_pool() if options.noise_sigma > 0 else []
 
     def keys_down(self, t: float) -> list[int]:
         return [n.pitch for n in self.notes if n.onset - 0.015 <= t < n.offset]
@@ -328,25 +329,38 @@ class FrameRenderer:
             img = cv2.LUT(img, self.lut)
         if o.blur_sigma > 0:
             img = cv2.GaussianBlur(img, (0, 0), o.blur_sigma)
-        if o.noise_sigma > 0:
-            cv2.randn(self._noise, 0, o.noise_sigma)
-            img = cv2.add(img.astype(np.int16), self._noise).clip(0, 255).astype(np.uint8)
+        if self._noise:
+            pos, neg = self._noise[int(self._rng.integers(len(self._noise)))]
+            dy, dx = (int(v) for v in self._rng.integers(0, _NOISE_PAD, size=2))
+            h, w = img.shape[:2]
+            img = cv2.subtract(cv2.add(img, pos[dy:dy + h, dx:dx + w]), neg[dy:dy + h, dx:dx + w])
         return img, {s: sk for s, (sk, _) in hands.items()}
 
+    def _noise_pool(self, n: int = 4) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Sensor noise fields drawn once (as +/- uint8 parts for saturating adds);
+        each frame takes one at a random offset, far cheaper than fresh noise."""
+        h, w = self.options.height + _NOISE_PAD, self.options.width + _NOISE_PAD
+        pool = []
+        for _ in range(n):
+            z = np.rint(self._rng.standard_normal((h, w, 3), np.float32) * self.options.noise_sigma)
+            z = np.clip(z, -255, 255)
+            pool.append((np.maximum(z, 0).astype(np.uint8), np.maximum(-z, 0).astype(np.uint8)))
+        return pool
+
     def _shadow(self, img: np.ndarray, skeletons: list[Skeleton]) -> None:
-        """Soft shadow of both hands, cast down-right by a light above-left."""
+        """Soft shadow of both hands, cast down-right by a light above-left.
+
+        Drawn and blurred at quarter resolution, where a soft edge is cheap.
+        """
         h, w = img.shape[:2]
-        mask = np.zeros((h // 2, w // 2), np.uint8)
+        q = 0.25
+        mask = np.zeros((max(1, int(h * q)), max(1, int(w * q))), np.uint8)
         off = np.array([0.35, 0.45]) * self.cam.key_w
-
-        def half(pts: np.ndarray) -> np.ndarray:
-            return (pts + off) * 0.5
-
         for sk in skeletons:
-            small = Skeleton(half(sk.joints), sk.radii * 0.5, half(sk.elbow), sk.wrist_half_width * 0.5,
-                             sk.forearm_half_width * 0.5, sk.side)
+            small = Skeleton((sk.joints + off) * q, sk.radii * q, (sk.elbow + off) * q,
+                             sk.wrist_half_width * q, sk.forearm_half_width * q, sk.side)
             hand_silhouette(mask, small, 255)
-        mask = cv2.GaussianBlur(mask, (0, 0), max(1.0, self.cam.key_w * 0.25))
+        mask = cv2.GaussianBlur(mask, (0, 0), max(0.8, self.cam.key_w * 0.25 * q))
         mask = cv2.resize(mask, (w, h), interpolation=cv2.INTER_LINEAR)
         k = cv2.merge([255 - (mask >> 2) - (mask >> 4)] * 3)  # darken up to ~31 %
         cv2.multiply(img, k, dst=img, scale=1.0 / 255.0)

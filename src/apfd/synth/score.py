@@ -16,7 +16,7 @@ from apfd.keys import KeyboardLayout, is_black
 
 #: Major-scale semitone steps from the tonic.
 MAJOR = (0, 2, 4, 5, 7, 9, 11)
-#: Tonic pitch classes whose scales start on a white key (fingering rules hold).
+#: Tonic pitch classes of the keys used (major keys with up to four sharps or two flats).
 TONICS = (0, 7, 2, 5, 9, 4, 10)  # C G D F A E Bb
 #: Chord degrees (0-based scale degrees) of the progressions used per phrase.
 PROGRESSIONS = ((0, 3, 4, 0), (0, 5, 3, 4), (0, 4, 5, 3), (0, 3, 0, 4))
@@ -81,19 +81,24 @@ def rising_run_fingering(pitches: list[int], black: list[bool]) -> list[int]:
             if j > n:
                 break
             group = pitches[i:j]
-            fingers = _group_fingers(group)
-            if fingers is None or group[-1] - group[0] > 12:
+            base = _group_fingers(group)
+            if base is None or group[-1] - group[0] > 12:
                 continue
-            cost = 1.0
-            if black[i]:
-                cost += 8.0  # thumb on a black key
-            elif i > 0 and (black[i - 1] or abs(pitches[i] - pitches[i - 1]) == 1):
-                cost -= 0.6  # the usual place to pass the thumb: after a black key or semitone
-            if size not in (3, 4):
-                cost += (-0.2 if size == 5 else 0.3) if j == n else 2.0 + (1.5 if size == 5 else 0.0)
-            if best[i] + cost < best[j]:
-                best[j] = best[i] + cost
-                back[j] = (i, fingers)
+            # the run may begin on a higher finger (e.g. 2 on a black key); later positions start on the thumb
+            for first in range(1, 4 if i == 0 else 2):
+                fingers = [f + first - 1 for f in base]
+                if fingers[-1] > 5:
+                    break
+                cost = 1.0 + 0.7 * (first - 1)
+                if black[i] and first == 1:
+                    cost += 8.0  # thumb on a black key
+                elif i > 0 and (black[i - 1] or abs(pitches[i] - pitches[i - 1]) == 1):
+                    cost -= 0.6  # the usual place to pass the thumb: after a black key or semitone
+                if size not in (3, 4):
+                    cost += (-0.2 if size == 5 else 0.3) if j == n else 2.0 + (1.5 if size == 5 else 0.0)
+                if best[i] + cost < best[j]:
+                    best[j] = best[i] + cost
+                    back[j] = (i, fingers)
     out: list[int] = []
     j = n
     while j > 0:
@@ -210,12 +215,15 @@ def _scale_run(ph: _Phrase, hand: str, t: float, step: float, lo: int, hi: int) 
     return notes
 
 
-def _arpeggio(ph: _Phrase, hand: str, t: float, step: float, degree: int, near: int) -> list[Note]:
-    """Rising and falling triad arpeggio over up to two octaves."""
+def _arpeggio(ph: _Phrase, hand: str, t: float, step: float, degree: int, near: int,
+              top: int) -> list[Note]:
+    """Rising and falling triad arpeggio over one or two octaves, below ``top``."""
     triad = _triad(ph.tonic, degree, near)
     octaves = int(ph.rng.integers(1, 3))
+    if triad[0] + 12 * octaves > top:
+        octaves = 1
     up = [p + 12 * o for o in range(octaves) for p in triad] + [triad[0] + 12 * octaves]
-    up = ph.clamp(up, 0, 127)
+    up = ph.clamp([p for p in up if p <= top], 0, 127)
     if len(up) < 4:
         return []
     notes: list[Note] = []
@@ -254,7 +262,7 @@ def _phrase(ph: _Phrase, kind: str) -> list[Note]:
     rng = ph.rng
     t0, beat = ph.start, ph.beat
     prog = PROGRESSIONS[int(rng.integers(len(PROGRESSIONS)))]
-    rh_home = int(rng.integers(64, 76))
+    rh_home = int(rng.integers(66, 77))
     lh_home = int(rng.integers(41, 49))
     notes: list[Note] = []
     if kind == "scale":
@@ -268,7 +276,7 @@ def _phrase(ph: _Phrase, kind: str) -> list[Note]:
     elif kind == "arpeggio":
         hand = str(rng.choice(["R", "L"]))
         near = rh_home if hand == "R" else lh_home - 5
-        notes += _arpeggio(ph, hand, t0, beat / 2, prog[0], near)
+        notes += _arpeggio(ph, hand, t0, beat / 2, prog[0], near, 108 if hand == "R" else 57)
         end = max(n.offset for n in notes) if notes else t0
         other = "L" if hand == "R" else "R"
         chord = _triad(ph.tonic, prog[0], lh_home if other == "L" else rh_home)
@@ -308,11 +316,13 @@ def generate_score(seed: int, duration_s: float, lead_in_s: float,
     t = lead_in_s
     kinds = ["scale", "alberti", "arpeggio", "block"]
     notes: list[Note] = []
-    while True:
+    misses = 0
+    while misses < 50:  # a tiny keyboard may not fit some phrases
         kind = kinds[int(rng.integers(len(kinds)))]
         ph = _Phrase(tonic=tonic, beat=beat, start=t, rng=rng, layout=layout)
         phrase = [n for n in _phrase(ph, kind) if layout.contains(n.pitch)]
         if not phrase:
+            misses += 1
             continue
         end = max(n.offset for n in phrase)
         if end > duration_s:

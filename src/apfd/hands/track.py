@@ -1,0 +1,276 @@
+"""Video hand tracking: landmark regions follow the hands, palms are searched rarely.
+
+As in MediaPipe's tracking graph, each hand's next region comes from its
+landmarks, and the (tiled, costly) palm detector runs only when a hand is
+missing, when a tracked hand fades, or every ``redetect_every`` frames. Hands
+keep their left/right slot: a tracked hand carries a decaying vote of its
+handedness evidence, and slots are assigned jointly with the wrists' x order
+and nearness to where each slot was last seen, so one bad frame cannot swap them.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from apfd.errors import InputError
+from apfd.hands.detect import Hand, HandDetector, iou_matrix, right_score
+from apfd.hands.roi import Roi, roi_from_landmarks
+from apfd.keys import KeyboardGeometry
+
+LEFT, RIGHT = 0, 1
+
+
+@dataclass
+class HandTrack:
+    """Per-frame landmarks of the Left (axis 1 = 0) and Right (= 1) hand; NaN where unseen."""
+
+    landmarks: np.ndarray  # float32 [n_frames, 2, 21, 3]
+    scores: np.ndarray  # float32 [n_frames, 2], 0 where unseen
+    frame_seen: np.ndarray  # bool [n_frames], frames actually processed
+
+    @classmethod
+    def empty(cls, n_frames: int) -> "HandTrack":
+        return cls(np.full((n_frames, 2, 21, 3), np.nan, np.float32),
+                   np.zeros((n_frames, 2), np.float32), np.zeros(n_frames, bool))
+
+    @property
+    def n_frames(self) -> int:
+        return int(len(self.scores))
+
+    def seen(self) -> np.ndarray:
+        """bool [n_frames, 2]: hand present in the frame."""
+        return np.isfinite(self.landmarks[:, :, 0, 0])
+
+    def both_share(self) -> float:
+        """Share of processed frames in which both hands are present."""
+        n = int(self.frame_seen.sum())
+        return float(self.seen()[self.frame_seen].all(axis=1).sum() / n) if n else 0.0
+
+    def save(self, path: Path) -> None:
+        np.savez_compressed(Path(path), landmarks=self.landmarks, scores=self.scores,
+                            frame_seen=self.frame_seen)
+
+    @classmethod
+    def load(cls, path: Path) -> "HandTrack":
+        try:
+            with np.load(Path(path)) as z:
+                t = cls(z["landmarks"].astype(np.float32), z["scores"].astype(np.float32),
+                        z["frame_seen"].astype(bool))
+        except (OSError, KeyError, ValueError) as exc:
+            raise InputError(f"unreadable hand track {path}: {exc}".replace("\n", " ")) from None
+        if t.landmarks.shape[1:] != (2, 21, 3) or len(t.scores) != len(t.landmarks):
+            raise InputError(f"malformed hand track {path}: landmarks {t.landmarks.shape}")
+        return t
+
+
+class OneEuro:
+    """One-Euro filter over an array of values (Casiez et al. 2012), in frame units.
+
+    Values are divided by ``scale`` (the hand's size) before the speed term,
+    so ``beta`` does not depend on the zoom; slow jitter is smoothed with
+    ``min_cutoff`` while fast finger moves raise the cutoff and pass unlagged.
+    Defaults (Hz at ``fps``) are lighter than MediaPipe's: on a 60-px hand they
+    cut 1-px jitter by ~30 % and lag a fingertip moving 8 px/frame by < 1 px.
+    """
+
+    def __init__(self, fps: float = 25.0, min_cutoff: float = 1.0, beta: float = 20.0,
+                 d_cutoff: float = 4.0) -> None:
+        self.fps = fps
+        self.min_cutoff = min_cutoff
+        self.beta = beta
+        self.d_cutoff = d_cutoff
+        self.x: np.ndarray | None = None
+        self.dx: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self.x = None
+        self.dx = None
+
+    @staticmethod
+    def _alpha(cutoff: np.ndarray | float, dt: float) -> np.ndarray | float:
+        tau = 1.0 / (2 * math.pi * cutoff)
+        return 1.0 / (1.0 + tau / dt)
+
+    def __call__(self, x: np.ndarray, scale: float = 1.0, frames: int = 1) -> np.ndarray:
+        if self.x is None or self.dx is None:
+            self.x, self.dx = x.copy(), np.zeros_like(x)
+            return x.copy()
+        dt = max(frames, 1) / self.fps
+        s = 1.0 / max(scale, 1e-6)
+        dx = (x - self.x) * s / dt
+        self.dx += self._alpha(self.d_cutoff, dt) * (dx - self.dx)
+        cutoff = self.min_cutoff + self.beta * np.abs(self.dx)
+        self.x += self._alpha(cutoff, dt) * (x - self.x)
+        return self.x.copy()
+
+
+@dataclass
+class _Track:
+    """One followed hand."""
+
+    hand: Hand
+    vote: float  # decayed sum of right-hand evidence (> 0: right)
+    slot: int = -1
+    age: int = 0
+
+    @property
+    def wrist_x(self) -> float:
+        return float(self.hand.landmarks[0, 0])
+
+
+@dataclass
+class TrackerParams:
+    """Knobs of the tracker (frame units)."""
+
+    redetect_every: int = 50
+    retry_every: int = 2  # palm search period while fewer than two hands are tracked
+    fade_presence: float = 0.8  # a tracked hand below this triggers a palm search
+    vote_decay: float = 0.97
+    same_hand_iou: float = 0.3
+    slot_memory: int = 50  # frames a lost slot's last position still counts
+    fps: float = 25.0
+
+
+@dataclass
+class _State:
+    tracks: list[_Track] = field(default_factory=list)
+    last_pos: list[np.ndarray | None] = field(default_factory=lambda: [None, None])
+    last_seen: list[int] = field(default_factory=lambda: [-(10**9), -(10**9)])
+    last_detect: int = -(10**9)
+
+
+def _same_hand(a: Hand, b: Hand, iou: float) -> bool:
+    """Overlapping boxes, or one hand's wrist inside the other's box."""
+    if iou_matrix(a.box[None], b.box[None])[0, 0] > iou:
+        return True
+    x, y = b.landmarks[0, :2]
+    return bool(a.box[0] <= x <= a.box[2] and a.box[1] <= y <= a.box[3])
+
+
+def assign_slots(tracks: list[_Track], state: _State, frame: int, params: TrackerParams) -> None:
+    """Give each of (at most two) tracks a Left/Right slot, choosing the best permutation.
+
+    Cost terms: the handedness vote (which grows with a track's age), the
+    wrists' x order (left hand left), and nearness to where each slot was
+    last seen (for a hand coming back).
+    """
+    slots = (LEFT, RIGHT)
+    best, best_cost = None, math.inf
+    for perm in itertools.permutations(slots, len(tracks)):
+        cost = 0.0
+        for t, s in zip(tracks, perm):
+            cost -= t.vote if s == RIGHT else -t.vote
+            if t.slot == s:
+                cost -= 0.5  # continuity
+            pos = state.last_pos[s]
+            if t.slot != s and pos is not None and frame - state.last_seen[s] <= params.slot_memory:
+                size = float(np.ptp(t.hand.landmarks[:, 0])) + 1.0
+                cost += min(2.0, np.linalg.norm(t.hand.landmarks[0, :2] - pos) / size) * 0.5
+        if len(tracks) == 2:
+            left = tracks[perm.index(LEFT)]
+            right = tracks[perm.index(RIGHT)]
+            if left.wrist_x > right.wrist_x:
+                cost += 1.0
+        if cost < best_cost:
+            best, best_cost = perm, cost
+    for t, s in zip(tracks, best or ()):
+        t.slot = s
+
+
+def _evidence(hand: Hand) -> float:
+    return float(np.clip(right_score(hand.landmarks, hand.handedness), -1.5, 1.5))
+
+
+def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
+                keyboard: KeyboardGeometry | None, detector: HandDetector | None = None,
+                redetect_every: int = 50, progress: Callable[[int], None] | None = None,
+                params: TrackerParams | None = None) -> HandTrack:
+    """Landmarks of the left and right hand in every frame of a video."""
+    params = params or TrackerParams(redetect_every=redetect_every)
+    det = detector if detector is not None else HandDetector()
+    out = HandTrack.empty(n_frames)
+    filters = [OneEuro(params.fps), OneEuro(params.fps)]
+    owners: list[int | None] = [None, None]  # id of the track each filter follows
+    state = _State()
+    prev_frame = None
+    done = 0
+    for idx, image in frames:
+        if not 0 <= idx < n_frames:
+            continue
+        gap = 1 if prev_frame is None else max(1, idx - prev_frame)
+        prev_frame = idx
+        step(det, image, idx, keyboard, state, params)
+        out.frame_seen[idx] = True
+        present = set()
+        for t in state.tracks:
+            lm = t.hand.landmarks
+            f = filters[t.slot]
+            if owners[t.slot] != id(t):
+                f.reset()
+                owners[t.slot] = id(t)
+            size = float(max(np.ptp(lm[:, 0]), np.ptp(lm[:, 1]), 1.0))
+            out.landmarks[idx, t.slot] = f(lm.astype(np.float64), size, gap)
+            out.scores[idx, t.slot] = t.hand.score
+            present.add(t.slot)
+        for s in (LEFT, RIGHT):
+            if s not in present:
+                owners[s] = None
+        done += 1
+        if progress is not None:
+            progress(done)
+    return out
+
+
+def step(det: HandDetector, image: np.ndarray, frame: int, keyboard: KeyboardGeometry | None,
+         state: _State, params: TrackerParams) -> None:
+    """Advance the tracks by one frame (updates ``state`` in place)."""
+    tracks = state.tracks
+    rois: list[Roi] = [roi_from_landmarks(t.hand.landmarks) for t in tracks]
+    followed = det.follow(image, rois) if rois else []
+    kept: list[_Track] = []
+    for t, h in zip(tracks, followed):
+        if h is None:
+            continue
+        t.hand = h
+        t.vote = params.vote_decay * t.vote + _evidence(h)
+        t.age += 1
+        if not any(_same_hand(k.hand, h, params.same_hand_iou) for k in kept):
+            kept.append(t)
+    since = frame - state.last_detect
+    need = (since >= params.redetect_every
+            or (len(kept) < 2 and (len(kept) < len(tracks) or since >= params.retry_every))
+            or any(t.hand.presence < params.fade_presence for t in kept))
+    if need:
+        state.last_detect = frame
+        kept += _new_tracks(det, image, keyboard, kept, params)
+    kept = sorted(kept, key=lambda t: -t.hand.score)[:2]
+    assign_slots(kept, state, frame, params)
+    for t in kept:
+        state.last_pos[t.slot] = t.hand.landmarks[0, :2].astype(np.float64)
+        state.last_seen[t.slot] = frame
+    state.tracks = kept
+
+
+def _new_tracks(det: HandDetector, image: np.ndarray, keyboard: KeyboardGeometry | None,
+                kept: list[_Track], params: TrackerParams) -> list[_Track]:
+    """Hands found by the palm detector that no current track already follows."""
+    rois = [r for r in det.palm_rois(image, keyboard)
+            if not any(_inside(r, t.hand.box) for t in kept)]
+    if not rois:
+        return []
+    new: list[_Track] = []
+    for h in det.hands_from_rois(image, rois):
+        if any(_same_hand(t.hand, h, params.same_hand_iou) for t in kept + new):
+            continue
+        new.append(_Track(h, _evidence(h)))
+    return new
+
+
+def _inside(roi: Roi, box: np.ndarray) -> bool:
+    return bool(box[0] <= roi.cx <= box[2] and box[1] <= roi.cy <= box[3])

@@ -1,0 +1,154 @@
+"""Tracker logic with a scripted stand-in detector: identity, entering/leaving, smoothing."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from apfd.hands.detect import Hand, right_score
+from apfd.hands.roi import Roi, box_from_landmarks, roi_from_landmarks
+from apfd.hands.track import HandTrack, OneEuro, TrackerParams, track_video
+
+_XS = np.array([0, -0.3, -0.5, -0.65, -0.8, -0.35, -0.35, -0.35, -0.35, 0, 0, 0, 0,
+                0.2, 0.2, 0.2, 0.2, 0.38, 0.38, 0.38, 0.38])
+_YS = np.array([0, -0.25, -0.5, -0.7, -0.85, -1, -1.4, -1.7, -1.95, -1, -1.45, -1.8, -2.05,
+                -0.95, -1.35, -1.65, -1.9, -0.85, -1.15, -1.4, -1.6])
+
+
+def hand_landmarks(wrist: tuple[float, float], right: bool, size: float = 60.0) -> np.ndarray:
+    """A palm-down hand seen from above, fingers up; a right hand has its thumb on the left."""
+    xs = _XS if right else -_XS
+    return np.stack([wrist[0] + xs * size, wrist[1] + _YS * size, np.zeros(21)], 1)
+
+
+class ScriptedDetector:
+    """Answers like HandDetector from a per-frame script of (landmarks, handedness).
+
+    The "image" is a 1-element array holding the frame index.
+    """
+
+    min_presence = 0.5
+
+    def __init__(self, script: dict[int, list[tuple[np.ndarray, float]]]) -> None:
+        self.script = script
+        self.palm_calls: list[int] = []
+
+    def _hand(self, lm: np.ndarray, hd: float) -> Hand:
+        label = "R" if right_score(lm, hd) > 0 else "L"
+        return Hand(label, 0.95, box_from_landmarks(lm), lm.astype(np.float32), hd, 0.95)
+
+    def _find(self, frame: int, roi: Roi) -> Hand | None:
+        for lm, hd in self.script.get(frame, []):
+            if math.hypot(lm[0, 0] - roi.cx, lm[0, 1] - roi.cy) < roi.size / 2:
+                return self._hand(lm, hd)
+        return None
+
+    def palm_rois(self, image: np.ndarray, keyboard: object = None) -> list[Roi]:
+        frame = int(image[0])
+        self.palm_calls.append(frame)
+        return [roi_from_landmarks(lm) for lm, _ in self.script.get(frame, [])]
+
+    def hands_from_rois(self, image: np.ndarray, rois: list[Roi]) -> list[Hand]:
+        found = [self._find(int(image[0]), r) for r in rois]
+        return [h for h in found if h is not None]
+
+    def follow(self, image: np.ndarray, rois: list[Roi]) -> list[Hand | None]:
+        return [self._find(int(image[0]), r) for r in rois]
+
+
+def run(script: dict, n: int, **kw) -> tuple[HandTrack, ScriptedDetector]:
+    det = ScriptedDetector(script)
+    frames = ((i, np.array([i])) for i in range(n))
+    return track_video(frames, n, None, det, **kw), det  # type: ignore[arg-type]
+
+
+def two_hands(i: int, lx: float = 200.0, rx: float = 400.0) -> list[tuple[np.ndarray, float]]:
+    return [(hand_landmarks((lx + i, 300.0), False), 0.1), (hand_landmarks((rx - i, 300.0), True), 0.9)]
+
+
+def test_two_hands_identity_and_sparse_palm_search() -> None:
+    n = 60
+    track, det = run({i: two_hands(i) for i in range(n)}, n, redetect_every=25)
+    assert track.landmarks.shape == (n, 2, 21, 3) and track.landmarks.dtype == np.float32
+    assert track.frame_seen.all() and track.seen().all()
+    assert (track.landmarks[:, 0, 0, 0] < track.landmarks[:, 1, 0, 0]).all()
+    assert det.palm_calls == [0, 25, 50]
+    assert track.both_share() == 1.0
+    assert (track.scores > 0.9).all()
+
+
+def test_one_bad_label_frame_does_not_swap() -> None:
+    n = 40
+    script = {i: two_hands(i) for i in range(n)}
+    # frame 20: the model mirrors the right hand (chirality and handedness say left)
+    lm, _ = script[20][1]
+    wrist = lm[0, :2]
+    script[20][1] = (hand_landmarks((wrist[0], wrist[1]), False), 0.05)
+    track, _ = run(script, n)
+    assert (track.landmarks[:, 1, 0, 0] > track.landmarks[:, 0, 0, 0]).all()
+    assert np.isfinite(track.landmarks[:, 1, 0, 0]).all()
+
+
+def test_same_labels_at_start_use_x_order() -> None:
+    n = 5
+    script = {i: [(hand_landmarks((200.0, 300.0), True), 0.9),
+                  (hand_landmarks((400.0, 300.0), True), 0.9)] for i in range(n)}
+    track, _ = run(script, n)
+    assert track.landmarks[0, 0, 0, 0] == pytest.approx(200.0)
+    assert track.landmarks[0, 1, 0, 0] == pytest.approx(400.0)
+
+
+def test_hand_leaves_and_comes_back() -> None:
+    n = 50
+    script = {i: two_hands(0) if not 15 <= i < 30 else two_hands(0)[:1] for i in range(n)}
+    track, det = run(script, n)
+    seen = track.seen()
+    assert seen[:, 0].all()
+    assert seen[:15, 1].all() and not seen[15:30, 1].any() and seen[31:, 1].all()
+    assert np.isnan(track.landmarks[20, 1]).all() and track.scores[20, 1] == 0
+    assert 15 in det.palm_calls  # searched at once when the hand was lost ...
+    assert 16 not in det.palm_calls and 17 in det.palm_calls  # ... then every other frame
+
+
+def test_single_hand_goes_to_its_slot() -> None:
+    n = 10
+    track, _ = run({i: [(hand_landmarks((600.0, 300.0), False), 0.1)] for i in range(n)}, n)
+    assert track.seen()[:, 0].all() and not track.seen()[:, 1].any()
+
+
+def test_skipped_frames_are_not_seen(tmp_path) -> None:
+    script = {i: two_hands(0) for i in range(20)}
+    det = ScriptedDetector(script)
+    track = track_video(((i, np.array([i])) for i in range(0, 20, 2)), 20, None, det)  # type: ignore[arg-type]
+    assert track.frame_seen[::2].all() and not track.frame_seen[1::2].any()
+    assert np.isnan(track.landmarks[1]).all()
+    path = tmp_path / "hands.npz"
+    track.save(path)
+    back = HandTrack.load(path)
+    np.testing.assert_array_equal(back.frame_seen, track.frame_seen)
+    np.testing.assert_array_equal(back.landmarks, track.landmarks)
+
+
+def test_one_euro_smooths_jitter_without_lagging_motion() -> None:
+    rng = np.random.default_rng(0)
+    f = OneEuro(25.0)
+    noise = rng.normal(0, 1.0, 300)
+    still = np.array([f(np.array([100.0 + e]), scale=60.0)[0] for e in noise])
+    assert still[50:].std() < 0.8 * noise[50:].std()
+    f.reset()
+    press = np.r_[np.zeros(10), 8.0 * np.arange(1, 4), np.full(10, 24.0)]  # 8 px/frame key press
+    out = np.array([f(np.array([v]), scale=60.0)[0] for v in press])
+    assert np.abs(out - press).max() < 1.0
+
+
+def test_progress_is_reported() -> None:
+    got: list[int] = []
+    run({i: two_hands(0) for i in range(5)}, 5, progress=got.append)
+    assert got == [1, 2, 3, 4, 5]
+
+
+def test_params_override() -> None:
+    track, det = run({i: two_hands(0) for i in range(12)}, 12, params=TrackerParams(redetect_every=5))
+    assert det.palm_calls == [0, 5, 10]
