@@ -22,29 +22,33 @@ from tasks.cache import ContentCache, retry_on_io
 _LABEL = ("video_id",)
 
 
-@task(name="read-inputs", task_run_name="read-inputs[{video_id}]", cache_policy=ContentCache("read-inputs", _LABEL),
+def _cache(stage: str, label_only: bool = True) -> ContentCache:
+    return ContentCache(stage=stage, ignore=_LABEL if label_only else ())
+
+
+@task(name="read-inputs", task_run_name="read-inputs[{video_id}]", cache_policy=_cache("read-inputs"),
       retries=2, retry_delay_seconds=1, retry_condition_fn=retry_on_io)
 def read_inputs(video_id: str, video: Path, midi: Path) -> tuple[VideoInfo, Notes]:
     return stages.read_inputs(video, midi)
 
 
-@task(name="keyboard", task_run_name="keyboard[{video_id}]", cache_policy=ContentCache("keyboard", _LABEL))
+@task(name="keyboard", task_run_name="keyboard[{video_id}]", cache_policy=_cache("keyboard"))
 def find_keyboard(video_id: str, info: VideoInfo, notes: Notes, n_frames: int = 24, seed: int = 0) -> KeyboardGeometry:
     return stages.find_keyboard(info, notes, n_frames, seed)
 
 
-@task(name="hands", task_run_name="hands[{video_id}]", cache_policy=ContentCache("hands", _LABEL))
+@task(name="hands", task_run_name="hands[{video_id}]", cache_policy=_cache("hands"))
 def track_hands(video_id: str, info: VideoInfo, keyboard: KeyboardGeometry):
     return stages.track_hands(info, keyboard)
 
 
-@task(name="align", task_run_name="align[{video_id}]", cache_policy=ContentCache("align", _LABEL))
+@task(name="align", task_run_name="align[{video_id}]", cache_policy=_cache("align"))
 def align(video_id: str, info: VideoInfo, notes: Notes, keyboard: KeyboardGeometry, landmarks: np.ndarray,
           offset: float | None, audio: Path | None, params: AssignParams):
     return stages.align(info, notes, keyboard, landmarks, offset, audio, params)
 
 
-@task(name="assign-fingers", task_run_name="assign-fingers[{video_id}]", cache_policy=ContentCache("assign"))
+@task(name="assign-fingers", task_run_name="assign-fingers[{video_id}]", cache_policy=_cache("assign", label_only=False))
 def assign(video_id: str, info: VideoInfo, notes: Notes, keyboard: KeyboardGeometry, landmarks: np.ndarray,
            offset: float, params: AssignParams) -> stages.Assignment:
     return stages.assign(video_id, info, notes, keyboard, landmarks, offset, params)

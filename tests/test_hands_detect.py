@@ -29,7 +29,7 @@ def test_paper_rule_same_label_leftmost_is_left() -> None:
 
 def test_more_than_two_keeps_the_best_two() -> None:
     out = label_hands([hand_at(100, "L", 0.6), hand_at(300, "L", 0.99), hand_at(500, "R", 0.9)])
-    assert [float(h.landmarks[0, 0]) for h in out] == [300, 500]
+    assert [float(h.landmarks[0, 0]) for h in out] == [300, 500]  # best L and best R
     assert [h.label for h in out] == ["L", "R"]
 
 
@@ -112,3 +112,11 @@ def test_detector_plumbing_with_fake_models() -> None:
         assert set(j) == {"label", "score", "box", "landmarks"} and len(j["landmarks"]) == 21
     # the whole-frame letterbox puts its palm at the frame centre: a hand there is found
     assert any(abs((h.box[0] + h.box[2]) / 2 - 320) < 60 for h in hands)
+
+
+def test_more_than_two_of_one_label_keeps_best_of_each() -> None:
+    # a duet frame: two strong right hands and a weaker left one
+    out = label_hands([hand_at(100, "R", 0.99), hand_at(300, "R", 0.98), hand_at(500, "L", 0.7)])
+    assert [(h.label, float(h.landmarks[0, 0])) for h in out] == [("R", 100), ("L", 500)]
+    out = label_hands([hand_at(100, "R", 0.99), hand_at(300, "R", 0.98), hand_at(500, "R", 0.7)])
+    assert [(h.label, float(h.landmarks[0, 0])) for h in out] == [("L", 100), ("R", 300)]

@@ -21,7 +21,7 @@ from apfd.assign import FingerAssigner, key_targets
 from apfd.errors import InputError
 from apfd.midi import Notes
 
-MIN_RELIABLE_MARGIN = 0.5  # score units (mean log-likelihood) between the peak and the best rival
+MIN_RELIABLE_MARGIN = 0.05  # score units between the peak and the best rival >0.5 s away (Bach: 0.10, synthetic: ~1)
 
 
 @dataclass

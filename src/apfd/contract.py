@@ -60,7 +60,7 @@ VIDEOS_SCHEMA = pa.schema(
         pa.field("height", pa.int32()),
         pa.field("midi_to_video_offset_s", pa.float64()),
         pa.field("alignment_method", pa.string()),
-        pa.field("keyboard_corners", pa.list_(pa.float64(), 8)),
+        pa.field("keyboard_corners", pa.list_(pa.float64())),  # x0,y0,..,x3,y3 (Delta has no fixed-size list)
         pa.field("n_keys", pa.int16()),
         pa.field("lowest_pitch", pa.int16()),
         pa.field("n_notes", pa.int32()),

@@ -33,6 +33,7 @@ _MIN_BLACK_KEYS = 7  # fewer matched black keys (about 1.5 octaves) is not evide
 _PROVISIONAL_BLACK = BLACK_LENGTH  # rectified y of black-key bottoms before refinement
 _SX = 32.0  # rectified samples per white key (x)
 _SY = 160.0  # rectified samples per unit of y
+_KEY_LIKE = 0.75  # a white key is at least this bright relative to the keys just inside it
 
 
 @dataclass(frozen=True)
@@ -85,7 +86,7 @@ def combine_frames(frames: list[np.ndarray]) -> np.ndarray:
     """
     if not frames:
         raise NoKeyboardError("no keyboard found in 0 sampled frames")
-    grey = [f if f.ndim == 2 else f.max(axis=2) for f in frames]
+    grey = [f if f.ndim == 2 else cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in frames]
     if len(grey) == 1:
         return grey[0].copy()
     stack = np.stack(grey)
@@ -180,14 +181,49 @@ def _key_row_inliers(blobs: list[_Blob], rng: np.random.Generator) -> np.ndarray
 def _match_pattern(t: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
     """Match sorted blob positions ``t`` (pixels along the key row) to the black-key pattern.
 
-    Searches scale (pixels per white key) and phase of a linear map, then
-    refines with a quadratic (perspective) map. Returns (black-key index per
-    blob, rms residual in white-key units, boolean mask of accepted blobs).
+    Scale (pixels per white key) and phase are searched on the middle dozen
+    blobs, where a linear map holds even under strong perspective; the match is
+    then grown outwards with a quadratic map. Returns (black-key index per blob,
+    rms residual in white-key units, boolean mask of accepted blobs).
     """
-    d = np.diff(t)
-    s0 = float(np.median(d)) / (7.0 / 6.0)
+    n = len(t)
+    mid = n // 2
+    lo, hi = max(0, mid - 6), min(n, mid + 6)
+    coef = _linear_pattern_fit(t[lo:hi])
+    good = np.zeros(n, dtype=bool)
+    while True:
+        lo, hi = max(0, lo - 4), min(n, hi + 4)
+        for _ in range(2):
+            u = np.polyval(coef, t)
+            idx = _nearest_black(u)
+            uc = 7.0 * (idx // 5) + _BLACK_CENTRES[idx % 5]
+            res = np.abs(u - uc)
+            good = np.zeros(n, dtype=bool)
+            good[lo:hi] = res[lo:hi] < 0.3
+            good &= ~_duplicated(np.where(good, idx, -10**6 - np.arange(n)), res)
+            if good.sum() < 3:
+                break
+            deg = 2 if good.sum() >= 10 else 1
+            coef = np.polyfit(t[good], uc[good], deg)
+        if (lo == 0 and hi == n) or good.sum() < 3:
+            break
+    u = np.polyval(coef, t)
+    idx = _nearest_black(u)
+    uc = 7.0 * (idx // 5) + _BLACK_CENTRES[idx % 5]
+    res = np.abs(u - uc)
+    good = (res < 0.25) & ~_duplicated(idx, res)
+    rms = float(np.sqrt(np.mean(res[good] ** 2))) if good.any() else np.inf
+    return idx, rms, good
+
+
+def _linear_pattern_fit(t: np.ndarray) -> np.ndarray:
+    """Best linear map (pixels -> white-key units) putting the blobs ``t`` on black-key centres.
+
+    Hypotheses: a middle blob is one of the five black keys of an octave, and
+    the scale lies within a factor 0.6..1.6 of that implied by the median spacing.
+    """
+    s0 = float(np.median(np.diff(t))) / (7.0 / 6.0)
     scales = s0 * np.exp(np.linspace(np.log(0.6), np.log(1.6), 300))
-    # hypotheses: one of the middle blobs is a black key of some class (5 phases each)
     mid = len(t) // 2
     anchors = [a for a in (mid - 1, mid, mid + 1) if 0 <= a < len(t)]
     rel = np.array([t - t[a] for a in anchors for _ in _BLACK_CENTRES])  # (hyp, blob)
@@ -195,24 +231,9 @@ def _match_pattern(t: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
     u_all = rel[None, :, :] / scales[:, None, None] + base[None, :, :]  # (scale, hyp, blob)
     cost = (np.minimum(_pattern_residual(u_all), 0.25) ** 2).sum(axis=2)
     si, hi = np.unravel_index(int(np.argmin(cost)), cost.shape)
-    u = u_all[si, hi]
-    for _ in range(3):
-        idx = _nearest_black(u)
-        uc = 7.0 * (idx // 5) + _BLACK_CENTRES[idx % 5]
-        good = np.abs(u - uc) < 0.3
-        # one blob per key
-        good &= ~_duplicated(idx, np.abs(u - uc))
-        if good.sum() < 3:
-            break
-        deg = 2 if good.sum() >= 8 else 1
-        coef = np.polyfit(t[good], uc[good], deg)
-        u = np.polyval(coef, t)
-    idx = _nearest_black(u)
-    uc = 7.0 * (idx // 5) + _BLACK_CENTRES[idx % 5]
-    res = np.abs(u - uc)
-    good = (res < 0.25) & ~_duplicated(idx, res)
-    rms = float(np.sqrt(np.mean(res[good] ** 2))) if good.any() else np.inf
-    return idx, rms, good
+    a = anchors[hi // 5]
+    s = scales[si]
+    return np.array([1.0 / s, base[hi, 0] - t[a] / s])
 
 
 def _pattern_residual(u: np.ndarray) -> np.ndarray:
@@ -533,9 +554,14 @@ class _Extent:
 
 
 def _find_extent(rect: _Rectified, row: _KeyRow, back: float, front: float, black_end: float) -> _Extent:
-    """Follow white keys outwards from the black-key row until the keyboard ends or the frame does."""
-    lo = int(np.floor(row.u_centre.min()))
-    hi = int(np.ceil(row.u_centre.max()))
+    """Follow white keys outwards from the black-key row until the keyboard ends or the frame does.
+
+    The walk starts inside the outermost black keys, so that a dark patch
+    beside the keyboard taken for a black key must pass the key tests too.
+    """
+    uc = np.sort(row.u_centre)
+    lo = int(np.floor(uc[1]))
+    hi = int(np.ceil(uc[-2]))
     # black keys cut by the frame can put the first white keys outside it
     cut_lo = cut_hi = False
     while hi - lo > 1 and _key_brightness(rect, lo, back, front)[1] < 0.5:
@@ -543,8 +569,8 @@ def _find_extent(rect: _Rectified, row: _KeyRow, back: float, front: float, blac
     while hi - lo > 1 and _key_brightness(rect, hi - 1, back, front)[1] < 0.5:
         hi, cut_hi = hi - 1, True
     inner = [_key_brightness(rect, j, back, front)[0] for j in range(lo, hi)]
-    left, left_cut = _walk(rect, lo, -1, inner[:3], back, front, black_end)
-    right, right_cut = _walk(rect, hi, +1, inner[::-1][:3], back, front, black_end)
+    left, left_cut = _walk(rect, lo, -1, inner[::-1], back, front, black_end)
+    right, right_cut = _walk(rect, hi, +1, inner, back, front, black_end)
     return _Extent(left, right, left_cut or cut_lo, right_cut or cut_hi)
 
 
@@ -584,9 +610,10 @@ def _key_verdict(rect: _Rectified, edge: int, step: int, near: list[float], back
     bright, vis = _key_brightness(rect, j, back, front)
     if vis < 0.5:
         return "cut" if (vis > 0.0 or _outside(rect, j)) else "end"
-    ref = float(np.median(near[-3:]))
+    # light falls off towards the ends (local reference), hands and lit keys are brighter (global one)
+    ref = min(float(np.median(near[-3:])), float(np.median(near)))
     bk = _black_between(edge) if step < 0 else _black_between(j)
-    if bright < 0.6 * ref or (bk is not None and not _black_present(rect, bk, back, black_end, ref)):
+    if bright < _KEY_LIKE * ref or (bk is not None and not _black_present(rect, bk, back, black_end, ref)):
         return "end"
     if vis < 0.99:
         return "partial"

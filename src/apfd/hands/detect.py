@@ -190,8 +190,18 @@ def right_score(landmarks: np.ndarray, handedness: float) -> float:
 
 
 def label_hands(hands: list[Hand], max_hands: int = 2) -> list[Hand]:
-    """Keep the best ``max_hands``; if two share a label the leftmost is 'L' (the paper's rule)."""
-    hands = sorted(hands, key=lambda h: -h.score)[:max_hands]
+    """At most two hands, left to right, labelled by the paper's rule.
+
+    With more than two candidates the best of each label is kept (a player
+    has one left and one right hand; in duet frames the top two by score are
+    often two right hands); if the kept two share a label, the leftmost in
+    image x becomes 'L' and the other 'R'.
+    """
+    hands = sorted(hands, key=lambda h: -h.score)
+    if len(hands) > max_hands:
+        lefts = [h for h in hands if h.label == "L"]
+        rights = [h for h in hands if h.label == "R"]
+        hands = [lefts[0], rights[0]] if lefts and rights and max_hands == 2 else hands[:max_hands]
     hands.sort(key=lambda h: float(h.landmarks[0, 0]))
     if len(hands) == 2 and hands[0].label == hands[1].label:
         hands[0].label, hands[1].label = "L", "R"

@@ -115,6 +115,7 @@ def score_images(items: Iterable[tuple[list[Box], list[Box]]], min_iou: float = 
         "precision_le2": ratio(few_c.tp, few_c.tp + few_c.fp),
         "recall_le2": ratio(few_c.tp, few_c.tp + few_c.fn),
         "lr_accuracy": ratio(all_c.lr_ok, all_c.tp),
+        "lr_accuracy_le2": ratio(few_c.lr_ok, few_c.tp),
         "mean_iou": float(np.mean(all_c.ious)) if all_c.ious else float("nan"),
     }
 

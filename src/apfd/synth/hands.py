@@ -30,6 +30,8 @@ TIPS = (4, 8, 12, 16, 20)
 
 #: Resting tip depth (rectified y) per finger 1..5 when the hand plays white keys.
 REST_Y = np.array([0.90, 0.75, 0.71, 0.74, 0.80])
+#: How far up the first phalanx the skin between the fingers reaches (share of MCP->PIP).
+WEB = 0.45
 #: How far a released finger hovers toward the front (rectified y).
 LIFT_Y = 0.035
 
@@ -45,11 +47,11 @@ class HandShape:
 
     scale: float = 1.0
     #: thumb CMC and the MCP knuckles of fingers 2-5
-    cmc: tuple[float, float] = (0.9, -0.95)
+    cmc: tuple[float, float] = (1.25, -1.0)
     mcp: tuple[tuple[float, float], ...] = ((3.75, -1.22), (3.95, -0.41), (3.75, 0.42), (3.35, 1.18))
     #: straight length MCP -> tip of fingers 2-5, and thumb CMC->MCP->IP->tip
     length: tuple[float, ...] = (3.3, 3.65, 3.45, 2.75)
-    thumb_segments: tuple[float, float, float] = (1.75, 1.45, 1.2)
+    thumb_segments: tuple[float, float, float] = (1.5, 1.45, 1.2)
     #: finger radius at the knuckle and at the tip
     radius: tuple[tuple[float, float], ...] = ((0.47, 0.38), (0.42, 0.35), (0.43, 0.35), (0.41, 0.34),
                                                (0.37, 0.30))
@@ -62,7 +64,7 @@ class HandShape:
             return np.array([4.35, -2.15])
         u, v = self.mcp[finger - 2]
         spread = (-0.2, -0.05, 0.1, 0.3)[finger - 2]
-        return np.array([u + 0.8 * self.length[finger - 2], v + spread])
+        return np.array([u + 0.88 * self.length[finger - 2], v + spread])
 
 
 @dataclass(frozen=True)
@@ -371,7 +373,12 @@ def _poly(img: np.ndarray, pts: np.ndarray, colour: tuple[int, int, int]) -> Non
 
 
 def _palm_outline(s: Skeleton, grow: float) -> np.ndarray:
-    """Palm polygon: wrist edge, little-finger edge, knuckles, index/thumb web."""
+    """Palm polygon: wrist, little-finger edge, the webs between the fingers, thumb web.
+
+    Seen from the back, the skin between the fingers reaches about half way
+    up the first phalanx, so the fingers part well above the knuckles (which
+    is where MediaPipe expects them to part).
+    """
     j, r = s.joints, s.radii
     wrist = j[WRIST]
     across = j[17] - j[5]
@@ -379,15 +386,19 @@ def _palm_outline(s: Skeleton, grow: float) -> np.ndarray:
     along = 0.5 * (j[9] + j[13]) - wrist
     along = along / (np.linalg.norm(along) + 1e-9)
     hw = s.wrist_half_width + grow
+
+    def up(f: int) -> np.ndarray:  # direction and depth of the web along finger f (index 0..3)
+        mcp, pip = j[FINGERS[f][0]], j[FINGERS[f][1]]
+        return (pip - mcp) * WEB
+
+    webs = [0.5 * (j[FINGERS[f][0]] + j[FINGERS[f + 1][0]]) + 0.5 * (up(f) + up(f + 1)) for f in (2, 1, 0)]
     pts = [
         wrist - across * hw * 0.95,  # thumb side of the wrist
         wrist + across * hw,
         j[17] + across * (r[17] + grow) - along * r[17] * 1.6,
-        j[17] + across * (r[17] + grow) * 0.8 + along * r[17] * 0.3,
-        j[13] + along * (r[13] * 0.7 + grow),
-        j[9] + along * (r[9] * 0.8 + grow),
-        j[5] + along * (r[5] * 0.6 + grow) - across * r[5] * 0.4,
-        j[5] - across * (r[5] + grow),
+        j[17] + across * (r[17] + grow) * 0.95 + up(3) * 0.7,
+        *(w + along * grow for w in webs),
+        j[5] - across * (r[5] + grow) + up(0) * 0.5,
         0.6 * j[5] + 0.4 * j[2] - along * r[5] * 0.5 - across * grow,  # web of the thumb
         j[2] - across * (r[2] * 0.9 + grow) - along * r[2] * 0.5,  # thenar bulge over the metacarpal
         j[1] - across * (r[1] * 0.8 + grow),
@@ -432,12 +443,12 @@ def draw_hand(img: np.ndarray, s: Skeleton, skin: Skin, press: np.ndarray | None
         _capsule(img, j[a], j[b], r[a] + ow, r[b] + ow, outline)
     for a, b in chain_thumb:
         _capsule(img, j[a], j[b], r[a], r[b], body)
-    # palm
+    # palm and fingers: outlines first, then the palm body hides the finger
+    # outlines inside the webs, then the finger bodies
     _poly(img, _palm_outline(s, ow), outline)
-    _poly(img, _palm_outline(s, 0.0), body)
-    # fingers: outline of all first, then bodies, so neighbours touch cleanly
     for a, b in chain_fingers:
         _capsule(img, j[a], j[b], r[a] + ow, r[b] + ow, outline)
+    _poly(img, _palm_outline(s, 0.0), body)
     for i, (a, b) in enumerate(chain_fingers):
         k = 1.0 - 0.05 * press[1 + i // 3]
         _capsule(img, j[a], j[b], r[a], r[b], skin.shade(k))
