@@ -39,3 +39,17 @@ def test_first_audio_onset_on_a_synthetic_click_track():
 
 def test_silence_has_no_onset():
     assert align.first_audio_onset(np.zeros(22050 * 2, dtype=np.float32)) is None
+
+
+def test_drift_is_measured_when_the_clocks_differ():
+    kb, lm, notes, _, fps, offset = scenario(seconds=40, offset=1.0, seed=3)
+    a = FingerAssigner(lm, kb, fps, AssignParams())
+    steady = align.estimate_drift(a, notes, offset)
+    assert abs(steady["drift_s"]) <= 1.0 / fps and not steady["significant"]
+    # the video runs 0.5 % slow: MIDI time t is shown at 1.005 t + offset
+    stretched = type(notes)(notes.onset / 1.005, notes.offset / 1.005, notes.pitch, notes.velocity)
+    drift = align.estimate_drift(a, stretched, offset)
+    span = stretched.onset[-1] - stretched.onset[0]
+    assert drift["significant"]
+    assert drift["slope_s_per_s"] == pytest.approx(0.005, abs=0.002)
+    assert drift["drift_s"] == pytest.approx(0.005 * span, abs=0.06)

@@ -32,6 +32,7 @@ class Alignment:
     peak_margin: float | None = None
     curve: list[tuple[float, float]] = field(default_factory=list)
     audio_onset_s: float | None = None
+    drift: dict | None = None
 
     @property
     def reliable(self) -> bool | None:
@@ -45,6 +46,7 @@ class Alignment:
             "peak_margin": self.peak_margin,
             "reliable": self.reliable,
             "audio_onset_s": self.audio_onset_s,
+            "drift": self.drift,
             "curve": [[round(o, 4), round(s, 4)] for o, s in self.curve],
         }
 
@@ -151,3 +153,30 @@ def align_from_audio(assigner: FingerAssigner, notes: Notes, audio_onset_s: floa
     curve = list(zip(offsets.tolist(), scores.tolist()))
     return Alignment(best, "audio", score, _margin(offsets, scores, best, exclude_s=0.2), curve,
                      audio_onset_s=audio_onset_s)
+
+
+def estimate_drift(assigner: FingerAssigner, notes: Notes, offset: float, n_segments: int = 4,
+                   radius_s: float = 0.3) -> dict | None:
+    """Tempo drift between the MIDI's clock and the video's: the offset refined on each
+    quarter of the piece, and a linear fit offset(t) = a + b t over them.
+
+    Reported, not applied: ``drift_s`` is how far the fitted offset moves over the piece;
+    more than a frame means a single offset misplaces the ends of the piece.
+    """
+    if len(notes) < 8 * n_segments:
+        return None
+    bounds = np.linspace(0, len(notes), n_segments + 1).round().astype(int)
+    mids, offs = [], []
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        seg = Notes(notes.onset[a:b], notes.offset[a:b], notes.pitch[a:b], notes.velocity[a:b])
+        best, _, _, _ = refine(assigner, seg, offset, radius_s)
+        mids.append(float(np.median(seg.onset)))
+        offs.append(best)
+    slope, intercept = np.polyfit(mids, offs, 1)
+    span = float(notes.onset[-1] - notes.onset[0])
+    return {
+        "segments": [[round(m, 3), round(o, 4)] for m, o in zip(mids, offs)],
+        "slope_s_per_s": float(slope),
+        "drift_s": float(slope * span),
+        "significant": bool(abs(slope * span) > 1.0 / assigner.fps),
+    }

@@ -63,11 +63,15 @@ def align(info: VideoInfo, notes: Notes, keyboard: KeyboardGeometry, landmarks: 
         return alignment.Alignment(float(offset), "given")
     assigner = FingerAssigner(landmarks, keyboard, info.fps, params)
     source = check_file(audio, "audio file") if audio is not None else (info.path if info.has_audio else None)
+    result = None
     if source is not None:
         onset = alignment.first_audio_onset(alignment.load_audio(source))
         if onset is not None:
-            return alignment.align_from_audio(assigner, notes, onset)
-    return alignment.search_offset(assigner, notes, info.duration_s)
+            result = alignment.align_from_audio(assigner, notes, onset)
+    if result is None:
+        result = alignment.search_offset(assigner, notes, info.duration_s)
+    result.drift = alignment.estimate_drift(assigner, notes, result.offset)
+    return result
 
 
 @dataclass

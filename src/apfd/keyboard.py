@@ -524,13 +524,17 @@ def _key_brightness(rect: _Rectified, j: int, back: float, front: float) -> tupl
 
 
 def _black_present(rect: _Rectified, k: int, back: float, black_end: float, white_ref: float) -> bool:
-    """Whether black key ``k`` (octave*5 + class) is dark where the pattern puts it."""
+    """Whether black key ``k`` (octave*5 + class) is dark about where the pattern puts it.
+
+    The window is wider than the key: black-key tops stand above the key plane
+    and, seen off-axis, lie up to a third of a key outwards of their footprint.
+    """
     c = 7.0 * (k // 5) + _BLACK_CENTRES[k % 5]
     bl = black_end - back
-    p, v = rect.patch(c - 0.15, c + 0.15, back + 0.15 * bl, back + 0.7 * bl)
+    p, v = rect.patch(c - 0.35, c + 0.35, back + 0.15 * bl, back + 0.7 * bl)
     if not v.any():
         return False
-    return float(np.median(p[v])) < 0.55 * white_ref
+    return float(np.percentile(p[v], 30)) < 0.55 * white_ref
 
 
 def _black_between(j: int) -> int | None:
@@ -823,6 +827,9 @@ def _plausible_quad(c: np.ndarray, n_white: int) -> bool:
     if not 0.75 < back / front < 1.33 or not 0.6 < left / right < 1.67:
         return False
     key_aspect = 0.5 * (left + right) / (0.5 * (back + front) / n_white)
+    import os
+    if os.environ.get("KB_DEBUG"):
+        print("ASPECT", round(float(key_aspect), 2))
     return 2.5 < key_aspect < 14.0
 
 
