@@ -1,4 +1,5 @@
-"""Flow: extract every video of a catalog, then commit the dataset's Delta tables once."""
+"""Flow: extract every new or changed video of a catalog (and inbox), then commit the
+dataset's Delta tables once."""
 
 from __future__ import annotations
 
@@ -11,10 +12,11 @@ from prefect.runtime import flow_run
 import apfd
 from apfd import dataset as ds
 from apfd.assign import AssignParams
-from apfd.catalog import CatalogEntry, load_catalog
+from apfd.catalog import CatalogEntry, load_catalog, merge_sources, scan_inbox
 from apfd.config import settings
 from apfd.contract import read_notes, read_video_meta
 from apfd.errors import ApfdError
+from apfd.fetch import Downloader, is_url
 from apfd.fingerprint import code_version, file_sha256, fingerprint
 from apfd.models import model_sha256s
 from flows.extract import extract
@@ -38,8 +40,16 @@ def render_sample(out_dir: Path, seed: int, seconds: float) -> CatalogEntry:
         fresh = meta.get("seed") == seed and meta.get("seconds") == seconds and (out_dir / "video.mp4").is_file()
     if not fresh:
         render(out_dir, seed=seed, seconds=seconds)
-    return CatalogEntry(video_id=out_dir.name, video=out_dir / "video.mp4", midi=out_dir / "midi.mid",
+    return CatalogEntry(video_id=out_dir.name, video=str(out_dir / "video.mp4"), midi=str(out_dir / "midi.mid"),
                         title=f"Synthetic performance (seed {seed})", composer="apfd.synth", licence="CC0")
+
+
+@task(name="fetch-inputs", task_run_name="fetch-inputs[{entry.video_id}]", retries=2, retry_delay_seconds=5,
+      retry_condition_fn=retry_on_io, persist_result=False)
+def fetch_inputs(entry: CatalogEntry, downloads: Path) -> dict[str, Path]:
+    """Local paths of the entry's files, downloading URLs into ``downloads/<video_id>/``."""
+    fetcher = Downloader(downloads / entry.video_id)
+    return {k: fetcher.fetch(v, k) if is_url(v) else Path(v) for k, v in entry.locations().items()}
 
 
 @task(name="commit-dataset", task_run_name="commit-dataset[{n_videos} videos]", retries=3,
@@ -48,9 +58,10 @@ def commit(root: Path, rows: list[dict], tables: list, metadata: dict, n_videos:
     return ds.commit_build(root, rows, tables, metadata)
 
 
-def extract_key(entry: CatalogEntry, params: AssignParams) -> str:
+def extract_key(files: dict[str, Path], entry: CatalogEntry, params: AssignParams) -> str:
     """What a video's rows depend on; unchanged key = unchanged rows."""
-    return fingerprint(entry.video, entry.midi, entry.audio, entry.offset, params, model_sha256s(), code_version())
+    return fingerprint(files.get("video"), files.get("midi"), files.get("audio"), entry.offset, params,
+                       model_sha256s(), code_version())
 
 
 def _reason(exc: BaseException) -> str:
@@ -60,44 +71,62 @@ def _reason(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {first}"[:500]
 
 
+def _sha(path: Path | None) -> str | None:
+    return file_sha256(path) if path is not None and path.is_file() else None
+
+
+def gather_entries(catalog: Path | None, inbox: Path | None, work_dir: Path) -> list[CatalogEntry]:
+    entries = load_catalog(Path(catalog), roots=[Path(inbox)] if inbox else None) if catalog else []
+    if inbox:
+        entries = merge_sources(entries, scan_inbox(Path(inbox)))
+    if catalog is None and inbox is None:
+        entries = [render_sample(work_dir / "samples" / f"sample-{SAMPLE_SEED}", SAMPLE_SEED, SAMPLE_SECONDS)]
+    return entries
+
+
 @flow(name="build-dataset", flow_run_name="build-dataset")
 def build_dataset(catalog: Path | None = None, dataset: Path | None = None, work: Path | None = None,
-                  mode: str = "improved") -> dict:
-    """Build (or refresh) the dataset; prints and returns its location, version and counts."""
+                  mode: str = "improved", inbox: Path | None = None) -> dict:
+    """Build (or refresh) the dataset; returns its location, version and counts.
+
+    Videos whose inputs, parameters, models and code are unchanged since the dataset's
+    last commit are not extracted again; if nothing changed, nothing is committed.
+    """
     log = get_run_logger()
     s = settings()
     root = Path(dataset) if dataset else s.dataset_dir
     work_dir = Path(work) if work else s.work_dir
-    if catalog:
-        entries = load_catalog(Path(catalog))
-    else:
-        entries = [render_sample(work_dir / "samples" / f"sample-{SAMPLE_SEED}", SAMPLE_SEED, SAMPLE_SECONDS)]
     params = AssignParams(mode=mode)
     held = ds.current_keys(root)
     rows, tables = [], []
-    for entry in entries:
-        key = extract_key(entry, params)
+    for entry in gather_entries(catalog, inbox, work_dir):
         out_dir = work_dir / "videos" / entry.video_id
+        key = None
         try:
-            extract(video=entry.video, midi=entry.midi, out_dir=out_dir, video_id=entry.video_id,
-                    audio=entry.audio, offset=entry.offset, mode=mode)
+            files = fetch_inputs(entry, work_dir / "downloads")
+            key = extract_key(files, entry, params)
+            if held.get(entry.video_id) == (key, "ok"):
+                log.info("%s: unchanged since the last commit, not recomputed", entry.video_id)
+                rows.append({"video_id": entry.video_id, "extract_key": key, "status": "ok"})  # kept as is
+                continue
+            extract(video=files["video"], midi=files["midi"], out_dir=out_dir, video_id=entry.video_id,
+                    audio=files.get("audio"), offset=entry.offset, mode=mode)
             tables.append(read_notes(out_dir / "notes.parquet"))
             meta = read_video_meta(out_dir / "video.json")
             rows.append(ds.video_row(meta, video_id=entry.video_id, extract_key=key,
-                                     video_sha256=file_sha256(entry.video), midi_sha256=file_sha256(entry.midi),
+                                     video_sha256=_sha(files.get("video")), midi_sha256=_sha(files.get("midi")),
                                      catalog=entry.model_dump()))
-            state = "unchanged" if held.get(entry.video_id) == (key, "ok") else "new or changed"
-            log.info("%s: %d notes (%s)", entry.video_id, meta.n_notes, state)
+            log.info("%s: %d notes extracted", entry.video_id, meta.n_notes)
         except Exception as exc:  # one video's failure never stops the build
             log.error("%s failed: %s", entry.video_id, _reason(exc))
-            rows.append(ds.video_row(None, video_id=entry.video_id, extract_key=key, video_sha256=None,
+            rows.append(ds.video_row(None, video_id=entry.video_id, extract_key=key or "", video_sha256=None,
                                      midi_sha256=None, reason=_reason(exc), catalog=entry.model_dump()))
     metadata = {"flow_run_id": str(flow_run.get_id() or ""), "code_version": code_version(),
                 "apfd_version": apfd.__version__, "models": model_sha256s()}
     name = commit(root, rows, tables, metadata, len(rows))
     info = ds.info(root)
     if name is None:
-        log.info("nothing changed: dataset stays at version %s (Delta %s); nothing recomputed", info.name, info.version)
+        log.info("nothing changed: dataset stays at version %s (Delta %s)", info.name, info.version)
     else:
         log.info("committed dataset version %s (Delta %s)", name, info.version)
     summary = {"location": str(info.location.resolve()), "version": info.version, "name": info.name,

@@ -41,7 +41,7 @@ def extract(video: Path, midi: Path, out_dir: Path, video_id: str | None = None,
     result = timed("assignment", t.assign, vid, info, notes, keyboard, track.landmarks, al.offset, params)
     meta = stages.build_meta(vid, info, notes, keyboard, al, result, track.landmarks, model_sha256s(),
                              timings, params)
-    t.write_outputs(vid, Path(out_dir), result, meta)
+    t.write_outputs(vid, Path(out_dir), result, meta, track)
     create_markdown_artifact(key=f"video-{vid.lower().replace('_', '-').replace('.', '-')}"[:64],
                              markdown=video_report(meta, result), description=f"APFD extraction of {vid}")
     return meta.model_dump()

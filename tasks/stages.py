@@ -56,6 +56,6 @@ def assign(video_id: str, info: VideoInfo, notes: Notes, keyboard: KeyboardGeome
 
 @task(name="write-outputs", task_run_name="write-outputs[{video_id}]", retries=2, retry_delay_seconds=1,
       retry_condition_fn=retry_on_io, persist_result=False)
-def write_outputs(video_id: str, out_dir: Path, assignment: stages.Assignment, meta) -> Path:
-    stages.write_outputs(out_dir, assignment.table, meta)
+def write_outputs(video_id: str, out_dir: Path, assignment: stages.Assignment, meta, track=None) -> Path:
+    stages.write_outputs(out_dir, assignment.table, meta, track)
     return Path(out_dir)

@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import pytest
 
 from apfd.catalog import load_catalog
@@ -7,7 +9,7 @@ from apfd.errors import InputError
 def test_relative_paths_resolve_against_the_catalog(tmp_path):
     (tmp_path / "c.yaml").write_text("videos:\n  - {video_id: bach-1, video: v.mp4, midi: m.mid, offset: -6.0}\n")
     [entry] = load_catalog(tmp_path / "c.yaml")
-    assert entry.video == tmp_path / "v.mp4" and entry.offset == -6.0
+    assert entry.video == str((tmp_path / "v.mp4").resolve()) and entry.offset == -6.0
 
 
 @pytest.mark.parametrize("text, message", [

@@ -1,4 +1,17 @@
-"""The catalog of videos a build processes (YAML), validated entry by entry."""
+"""Where a build's videos come from: a catalog file and an inbox folder, validated entry by entry.
+
+``catalog.yaml``::
+
+    videos:
+      - {video_id: bach-prelude, video: videos/bach.mp4, midi: videos/bach.mid,
+         title: Prelude in C, composer: J.S. Bach, licence: CC0}
+      - {video_id: yt-123, video: "https://www.youtube.com/watch?v=...", midi: midi/yt-123.mid}
+
+``video``/``midi``/``audio`` are paths (relative to the catalog's folder) or URLs
+(https, http, file). Every local path must resolve, symlinks followed, inside an
+allowed root (the catalog's folder, the inbox, ``APFD_ALLOWED_ROOTS``). The inbox is
+a folder where dropping ``NAME.mp4`` + ``NAME.mid`` registers the video ``NAME``.
+"""
 
 from __future__ import annotations
 
@@ -9,21 +22,27 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from apfd.errors import InputError
 from apfd.extract import VIDEO_ID
+from apfd.fetch import check_url, file_url_path, is_url
+
+VIDEO_SUFFIXES = (".mp4", ".mov", ".mkv", ".webm", ".avi", ".m4v")
+MIDI_SUFFIXES = (".mid", ".midi")
+MAX_ENTRIES = 100_000
 
 
 class CatalogEntry(BaseModel):
     model_config = ConfigDict(extra="forbid")
     video_id: str
-    video: Path
-    midi: Path
-    audio: Path | None = None
-    offset: float | None = Field(default=None, description="known MIDI-to-video offset (s); skips alignment")
-    title: str | None = None
-    composer: str | None = None
-    piece: str | None = None
-    performer: str | None = None
-    source_url: str | None = None
-    licence: str | None = None
+    video: str = Field(max_length=4096)
+    midi: str = Field(max_length=4096)
+    audio: str | None = Field(default=None, max_length=4096)
+    offset: float | None = Field(default=None, ge=-3600, le=3600,
+                                 description="known MIDI-to-video offset (s); skips alignment")
+    title: str | None = Field(default=None, max_length=500)
+    composer: str | None = Field(default=None, max_length=500)
+    piece: str | None = Field(default=None, max_length=500)
+    performer: str | None = Field(default=None, max_length=500)
+    source_url: str | None = Field(default=None, max_length=4096)
+    licence: str | None = Field(default=None, max_length=200)
 
     @field_validator("video_id")
     @classmethod
@@ -32,33 +51,89 @@ class CatalogEntry(BaseModel):
             raise ValueError("video_id must be 1-128 of A-Z a-z 0-9 . _ -")
         return v
 
+    @field_validator("video", "midi", "audio", "source_url")
+    @classmethod
+    def _location(cls, v: str | None) -> str | None:
+        if v is None:
+            return v
+        if not v.strip() or "\x00" in v:
+            raise ValueError("empty or contains NUL")
+        if is_url(v):
+            try:
+                check_url(v)
+            except InputError as exc:
+                raise ValueError(str(exc)) from None
+        return v
+
+    def locations(self) -> dict[str, str]:
+        return {k: v for k, v in (("video", self.video), ("midi", self.midi), ("audio", self.audio)) if v}
+
 
 class Catalog(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    videos: list[CatalogEntry]
+    videos: list[CatalogEntry] = Field(default_factory=list, max_length=MAX_ENTRIES)
 
 
-def load_catalog(path: Path) -> list[CatalogEntry]:
-    """Read a catalog; relative paths are resolved against the catalog's folder."""
+def inside(path: Path, roots: list[Path]) -> bool:
+    real = path.resolve()
+    return any(real.is_relative_to(r.resolve()) for r in roots)
+
+
+def resolve_local(value: str, base: Path, roots: list[Path]) -> Path:
+    """A catalog path as an absolute path inside an allowed root, or InputError."""
+    p = file_url_path(value) if value.startswith("file:") else Path(value)
+    p = p if p.is_absolute() else base / p
+    if not inside(p, roots):
+        raise InputError(f"path outside the allowed folders: {value}")
+    return p.resolve()
+
+
+def load_catalog(path: Path, roots: list[Path] | None = None) -> list[CatalogEntry]:
+    """Read and validate a catalog; local paths become absolute and are checked against roots."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"catalog not found: {path}")
     try:
-        raw = yaml.safe_load(path.read_text())
-        catalog = Catalog.model_validate(raw)
+        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
+        catalog = Catalog.model_validate(raw if raw is not None else {})
     except yaml.YAMLError as exc:
         raise InputError(f"catalog is not valid YAML: {path} ({type(exc).__name__})") from None
+    except UnicodeDecodeError:
+        raise InputError(f"catalog is not UTF-8 text: {path}") from None
     except ValidationError as exc:
         first = exc.errors()[0]
         where = ".".join(str(p) for p in first["loc"])
-        raise InputError(f"invalid catalog {path}: {where}: {first['msg']}") from None
+        raise InputError(f"invalid catalog {path}: {where}: {first['msg']}".replace("\n", " ")) from None
     ids = [e.video_id for e in catalog.videos]
     if len(ids) != len(set(ids)):
-        raise InputError(f"invalid catalog {path}: duplicate video_id")
+        dup = next(i for i in ids if ids.count(i) > 1)
+        raise InputError(f"invalid catalog {path}: duplicate video_id {dup!r}")
     base = path.resolve().parent
+    allowed = [base, *(roots or [])]
+    out = []
     for e in catalog.videos:
-        for name in ("video", "midi", "audio"):
-            p = getattr(e, name)
-            if p is not None and not p.is_absolute():
-                setattr(e, name, base / p)
-    return catalog.videos
+        updates = {k: str(resolve_local(v, base, allowed)) for k, v in e.locations().items()
+                   if not is_url(v) or v.startswith("file:")}
+        out.append(e.model_copy(update=updates))
+    return out
+
+
+def scan_inbox(inbox: Path) -> list[CatalogEntry]:
+    """Entries for every ``NAME.<video>`` with a ``NAME.mid`` beside it (others wait)."""
+    inbox = Path(inbox)
+    if not inbox.is_dir():
+        return []
+    entries = []
+    for video in sorted(p for p in inbox.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES and p.is_file()):
+        midi = next((video.with_suffix(s) for s in MIDI_SUFFIXES if video.with_suffix(s).is_file()), None)
+        if midi is None or not VIDEO_ID.match(video.stem) or not inside(video, [inbox]) or not inside(midi, [inbox]):
+            continue
+        entries.append(CatalogEntry(video_id=video.stem, video=str(video.resolve()), midi=str(midi.resolve()),
+                                    title=video.stem))
+    return entries
+
+
+def merge_sources(catalog: list[CatalogEntry], inbox: list[CatalogEntry]) -> list[CatalogEntry]:
+    """Catalog entries first; an inbox file whose id the catalog already has is ignored."""
+    ids = {e.video_id for e in catalog}
+    return [*catalog, *(e for e in inbox if e.video_id not in ids)]

@@ -140,11 +140,60 @@ def build(catalog: Annotated[Optional[Path], typer.Option(help="catalog YAML (de
     configure_prefect()
     from flows.build_dataset import build_dataset
 
-    summary = build_dataset(catalog=catalog, dataset=dataset, mode=mode)
+    _print_summary(build_dataset(catalog=catalog, dataset=dataset, mode=mode))
+
+
+def _print_summary(summary: dict) -> None:
     change = "new version committed" if summary["committed"] else "nothing changed, no new version"
     out.print(f"dataset: {summary['location']}\nversion: {summary['name']} (Delta version {summary['version']}; "
               f"{change})\nnotes: {summary['n_notes']} from {summary['n_videos']} videos "
               f"({summary['n_failed']} failed)")
+
+
+@app.command()
+@one_line_errors
+def refresh(catalog: Annotated[Optional[Path], typer.Option(help="catalog YAML (default: ./catalog.yaml)")] = None,
+            inbox: Annotated[Optional[Path], typer.Option(help="inbox folder (default: data/inbox)")] = None,
+            dataset: Annotated[Optional[Path], typer.Option(help="dataset folder (default: data/apfd)")] = None) -> None:
+    """Extract new or changed videos of the catalog and the inbox; one commit, or none."""
+    from apfd.config import configure_prefect
+
+    configure_prefect()
+    from flows.refresh import refresh as run
+
+    _print_summary(run(catalog=catalog, inbox=inbox, dataset=dataset))
+
+
+@app.command()
+@one_line_errors
+def versions(dataset: Annotated[Optional[Path], typer.Option(help="dataset folder (default: data/apfd)")] = None,
+             as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False) -> None:
+    """List the dataset's named versions with their counts."""
+    from apfd import dataset as ds
+    from apfd.config import settings
+
+    builds = ds.versions(dataset or settings().dataset_dir)
+    if as_json:
+        print(json.dumps(builds))
+        return
+    table = Table("version", "Delta (notes/videos)", "notes", "videos", "committed at (UTC)")
+    for b in builds:
+        table.add_row(b["name"], f"{b['notes_version']}/{b['videos_version']}", str(b["n_notes"]),
+                      str(b["n_videos"]), b["committed_at"] or "")
+    out.print(table)
+
+
+@app.command("export")
+@one_line_errors
+def export(out_dir: Annotated[Path, typer.Option("--out", help="empty or new folder for the snapshot")],
+           version: Annotated[Optional[str], typer.Option(help="version name or Delta version (default: latest)")] = None,
+           dataset: Annotated[Optional[Path], typer.Option(help="dataset folder (default: data/apfd)")] = None) -> None:
+    """Write a plain Parquet snapshot of a version with a dataset card (README.md)."""
+    from apfd.card import export_version
+    from apfd.config import settings
+
+    r = export_version(dataset or settings().dataset_dir, version, out_dir)
+    out.print(f"exported version {r['name']}: {r['n_notes']} notes of {r['n_videos']} videos -> {r['out']}")
 
 
 @app.command("eval")

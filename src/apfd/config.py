@@ -20,6 +20,8 @@ class Settings(BaseSettings):
     work: Path | None = None  # per-video outputs of a build; default: HOME/data/work
     cache: Path | None = None  # Prefect results and cache records; default: HOME/.apfd-cache
     prefect_home: Path | None = None  # default: HOME/.prefect
+    catalog: Path | None = None  # default: HOME/catalog.yaml
+    inbox: Path | None = None  # drop NAME.mp4 + NAME.mid here; default: HOME/data/inbox
     keyboard_frames: int = 24  # frames combined to find the keyboard
     seed: int = 0
 
@@ -34,6 +36,14 @@ class Settings(BaseSettings):
     @property
     def cache_dir(self) -> Path:
         return self.cache or self.home / ".apfd-cache"
+
+    @property
+    def catalog_file(self) -> Path:
+        return self.catalog or self.home / "catalog.yaml"
+
+    @property
+    def inbox_dir(self) -> Path:
+        return self.inbox or self.home / "data" / "inbox"
 
     @property
     def prefect_dir(self) -> Path:

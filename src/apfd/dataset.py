@@ -156,3 +156,44 @@ def info(root: Path) -> DatasetInfo:
         n_videos, n_failed = len(status), status.count("failed")
     return DatasetInfo(root, notes_dt.version() if notes_dt is not None else None,
                        names[-1][1] if names else None, int(n_notes), n_videos, n_failed)
+
+
+def versions(root: Path) -> list[dict]:
+    """Every named build: Delta versions of both tables, time, and counts at that version."""
+    root = Path(root)
+    notes_dt, videos_dt = _load(notes_path(root)), _load(videos_path(root))
+    if notes_dt is None or videos_dt is None:
+        return []
+    videos_by_name = {h.get("apfd.dataset_version"): int(h["version"]) for h in videos_dt.history()
+                      if h.get("apfd.dataset_version")}
+    times = {int(h["version"]): h.get("timestamp") for h in notes_dt.history()}
+    out = []
+    for version, name in version_names(root):
+        v_version = videos_by_name.get(name)
+        n_videos = DeltaTable(str(videos_path(root)), version=v_version).count() if v_version is not None else None
+        ts = times.get(version)
+        out.append({"name": name, "notes_version": version, "videos_version": v_version,
+                    "n_notes": DeltaTable(str(notes_path(root)), version=version).count(), "n_videos": n_videos,
+                    "committed_at": dt.datetime.fromtimestamp(ts / 1000, dt.timezone.utc).isoformat() if ts else None})
+    return out
+
+
+def resolve_version(root: Path, version: str | int | None) -> dict:
+    """A build by name (``2026.12.13``) or by the notes table's Delta version; None = latest."""
+    from apfd.errors import InputError
+
+    builds = versions(root)
+    if not builds:
+        raise InputError(f"no dataset at {root}")
+    if version is None:
+        return builds[-1]
+    for b in builds:
+        if str(version) in (b["name"], str(b["notes_version"])):
+            return b
+    raise InputError(f"no dataset version {version!r} (have: {', '.join(b['name'] for b in builds)})")
+
+
+def read_version(root: Path, build: dict) -> tuple[pl.DataFrame, pl.DataFrame]:
+    notes = pl.read_delta(str(notes_path(root)), version=build["notes_version"])
+    videos = pl.read_delta(str(videos_path(root)), version=build["videos_version"])
+    return notes, videos

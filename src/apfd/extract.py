@@ -101,8 +101,12 @@ def hands_summary(landmarks: np.ndarray) -> dict:
     }
 
 
-def write_outputs(out_dir: Path, table: pa.Table, meta: VideoMeta) -> None:
-    """Write ``notes.parquet`` then ``video.json``, each atomically (never half-written)."""
+def write_outputs(out_dir: Path, table: pa.Table, meta: VideoMeta, track=None) -> None:
+    """Write ``hands.npz`` (the per-frame landmarks, for overlays and review), ``notes.parquet``
+    and last ``video.json``, each atomically: a reader never sees a half-written file, and a
+    ``video.json`` always comes with the notes it describes."""
+    import io
+
     import pyarrow.parquet as pq
 
     out_dir = Path(out_dir)
@@ -110,6 +114,10 @@ def write_outputs(out_dir: Path, table: pa.Table, meta: VideoMeta) -> None:
     pq.write_table(validate_notes(table), sink, compression="zstd")
     notes_bytes = sink.getvalue().to_pybytes()
     meta_bytes = (meta.model_dump_json(indent=2) + "\n").encode()
+    if track is not None:
+        buf = io.BytesIO()
+        np.savez_compressed(buf, landmarks=track.landmarks, scores=track.scores, frame_seen=track.frame_seen)
+        atomic_write_bytes(out_dir / "hands.npz", buf.getvalue())
     atomic_write_bytes(out_dir / "notes.parquet", notes_bytes)
     atomic_write_bytes(out_dir / "video.json", meta_bytes)
 
@@ -170,5 +178,5 @@ def extract_video(video: Path, midi: Path, out_dir: Path, *, audio: Path | None 
     with timer("assignment"):
         result = assign(vid, info, notes, keyboard, track.landmarks, al.offset, params)
     meta = build_meta(vid, info, notes, keyboard, al, result, track.landmarks, models, timer.timings, params)
-    write_outputs(out_dir, result.table, meta)
+    write_outputs(out_dir, result.table, meta, track)
     return meta

@@ -702,7 +702,10 @@ def detect_keyboard(frames: list[np.ndarray], pitch_range: tuple[int, int] | Non
     if better is not None:
         hmat = better
         rect, back, front, ext = _measure(grey, hmat, row, u_range, v_range)
-    if ext.right - ext.left < 3:
+    black_ratio = (_PROVISIONAL_BLACK - back) / max(front - back, 1e-6)
+    # at least a few white keys, at most the 97 keys (57 white) of the largest pianos, and
+    # black keys about 0.65 as long as the white ones (0.64..0.69 measured on real keyboards)
+    if not (3 <= ext.right - ext.left <= 57 and 0.5 <= black_ratio <= 0.8):
         raise NoKeyboardError(f"no keyboard found in {n} sampled frames")
     if not _looks_like_keys(rect, row, back, front):
         raise NoKeyboardError(f"no keyboard found in {n} sampled frames")
@@ -827,9 +830,6 @@ def _plausible_quad(c: np.ndarray, n_white: int) -> bool:
     if not 0.75 < back / front < 1.33 or not 0.6 < left / right < 1.67:
         return False
     key_aspect = 0.5 * (left + right) / (0.5 * (back + front) / n_white)
-    import os
-    if os.environ.get("KB_DEBUG"):
-        print("ASPECT", round(float(key_aspect), 2))
     return 2.5 < key_aspect < 14.0
 
 

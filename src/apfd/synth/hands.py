@@ -427,7 +427,7 @@ def draw_hand(img: np.ndarray, s: Skeleton, skin: Skin, press: np.ndarray | None
     j, r = s.joints, s.radii
     outline = skin.shade(0.62)
     body = skin.base
-    light = skin.toward((255, 255, 255), 0.22)
+    light = skin.toward((255, 255, 255), 0.12)
     ow = max(0.7, 0.04 * s.wrist_half_width)  # outline width, ~1.2 px at 1280 x 720
     # forearm, ending in a sleeve
     w, e = j[WRIST], s.elbow

@@ -1,0 +1,46 @@
+"""Flows for the scheduled dataset refresh.
+
+``refresh``: the catalog plus the inbox, new or changed videos only, one commit.
+``watch-inbox``: emits ``apfd.video.discovered`` for each inbox video the dataset does
+not hold yet; the automation in ``deploy/prefect.yaml`` runs ``refresh`` on it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from prefect import flow, get_run_logger
+from prefect.events import emit_event
+
+from apfd import dataset as ds
+from apfd.catalog import scan_inbox
+from apfd.config import settings
+from flows.build_dataset import build_dataset
+
+DISCOVERED = "apfd.video.discovered"
+
+
+@flow(name="refresh", flow_run_name="refresh")
+def refresh(catalog: Path | None = None, inbox: Path | None = None, dataset: Path | None = None,
+            work: Path | None = None, mode: str = "improved") -> dict:
+    s = settings()
+    catalog = Path(catalog) if catalog else (s.catalog_file if s.catalog_file.is_file() else None)
+    inbox = Path(inbox) if inbox else s.inbox_dir
+    inbox.mkdir(parents=True, exist_ok=True)
+    return build_dataset(catalog=catalog, dataset=dataset, work=work, mode=mode, inbox=inbox)
+
+
+@flow(name="watch-inbox", flow_run_name="watch-inbox")
+def watch_inbox(inbox: Path | None = None, dataset: Path | None = None) -> list[str]:
+    """Announce inbox videos that the dataset does not hold; returns their ids."""
+    log = get_run_logger()
+    s = settings()
+    inbox = Path(inbox) if inbox else s.inbox_dir
+    held = ds.current_keys(Path(dataset) if dataset else s.dataset_dir)
+    new = [e for e in scan_inbox(inbox) if e.video_id not in held]
+    for e in new:
+        emit_event(event=DISCOVERED, resource={"prefect.resource.id": f"apfd.video.{e.video_id}",
+                                               "prefect.resource.name": e.video_id},
+                   payload={"video": e.video, "midi": e.midi})
+        log.info("discovered %s", e.video_id)
+    return [e.video_id for e in new]
