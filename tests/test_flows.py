@@ -9,7 +9,8 @@ import apfd.extract
 
 
 @pytest.fixture
-def catalog(tmp_path, sample_dir):
+def catalog(tmp_path, sample_dir, monkeypatch):
+    monkeypatch.setenv("APFD_ALLOWED_ROOTS", f'["{sample_dir}"]')
     text = (
         "videos:\n"
         f"  - {{video_id: synth-7, video: '{sample_dir / 'video.mp4'}', midi: '{sample_dir / 'midi.mid'}',"
@@ -49,12 +50,53 @@ def test_build_commits_once_then_a_rebuild_is_all_cache_hits(prefect_harness, ca
 
 
 @pytest.mark.slow
-def test_extract_flow_writes_contract_files(prefect_harness, sample_dir, tmp_path):
+def test_extract_flow_writes_contract_files_and_hits_the_cache_on_rerun(prefect_harness, sample_dir, tmp_path,
+                                                                         monkeypatch):
     from apfd.contract import read_notes, read_video_meta
     from flows.extract import extract
 
-    meta = extract(video=sample_dir / "video.mp4", midi=sample_dir / "midi.mid", out_dir=tmp_path / "out",
-                   video_id="synth-7")
+    calls = []
+    real = apfd.extract.find_keyboard
+    monkeypatch.setattr(apfd.extract, "find_keyboard", lambda *a, **k: calls.append(1) or real(*a, **k))
+    kwargs = dict(video=sample_dir / "video.mp4", midi=sample_dir / "midi.mid", video_id="synth-7")
+    meta = extract(out_dir=tmp_path / "out", **kwargs)
     table = read_notes(tmp_path / "out" / "notes.parquet")
     assert table.num_rows == meta["n_notes"]
     assert read_video_meta(tmp_path / "out" / "video.json").video_id == "synth-7"
+    assert (tmp_path / "out" / "hands.npz").is_file()
+    again = extract(out_dir=tmp_path / "again", **kwargs)
+    assert {k: v for k, v in again.items() if k != "timings_s"} == {k: v for k, v in meta.items() if k != "timings_s"}
+    assert len(calls) <= 1  # the second run is all cache hits (0 if an earlier test cached the keyboard)
+    assert read_notes(tmp_path / "again" / "notes.parquet").equals(table)
+
+
+@pytest.mark.slow
+def test_refresh_picks_up_inbox_videos_and_commits_only_on_change(prefect_harness, sample_dir, tmp_path,
+                                                                   monkeypatch):
+    import shutil
+
+    from flows.refresh import refresh, watch_inbox
+
+    calls = []
+    real = apfd.extract.track_hands
+    monkeypatch.setattr(apfd.extract, "track_hands", lambda *a, **k: calls.append(1) or real(*a, **k))
+    inbox, root, work = tmp_path / "inbox", tmp_path / "apfd", tmp_path / "work"
+    inbox.mkdir()
+    shutil.copy(sample_dir / "video.mp4", inbox / "take-1.mp4")
+    shutil.copy(sample_dir / "midi.mid", inbox / "take-1.mid")
+    assert watch_inbox(inbox=inbox, dataset=root) == ["take-1"]
+
+    first = refresh(inbox=inbox, dataset=root, work=work)
+    assert first["committed"] and first["n_videos"] == 1
+    assert watch_inbox(inbox=inbox, dataset=root) == []
+    again = refresh(inbox=inbox, dataset=root, work=work)
+    assert not again["committed"] and again["version"] == first["version"]
+
+    # a second take with identical content: a new row, but the hands stage is a cache hit
+    shutil.copy(sample_dir / "video.mp4", inbox / "take-2.mp4")
+    shutil.copy(sample_dir / "midi.mid", inbox / "take-2.mid")
+    third = refresh(inbox=inbox, dataset=root, work=work)
+    assert third["committed"] and third["version"] == first["version"] + 1 and third["n_videos"] == 2
+    assert len(calls) <= 1  # content-keyed: take-2 reused take-1's hands (0 if an earlier test cached them)
+    notes = pl.read_delta(str(root / "notes"))
+    assert notes.group_by("video_id").len()["len"].n_unique() == 1

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from apfd.hands.detect import (Hand, HandDetector, Tile, chirality, frame_tiles, label_hands,
-                               tile_input)
+from apfd.hands.detect import (Hand, HandDetector, Tile, TilePlan, chirality, frame_tiles,
+                               keyboard_tiles, label_hands, tile_input)
 from apfd.hands.palm import generate_anchors
 from apfd.keys import KeyboardGeometry
 
@@ -57,10 +57,13 @@ def test_tiles_cover_lower_frame_and_keyboard_band() -> None:
     xs = np.linspace(0, 1919, 50)
     assert all(any(t.x0 <= x <= t.x0 + t.side for t in tiles[1:]) for x in xs)
     kb = KeyboardGeometry(np.array([[8, 288], [1275, 298], [1259, 452], [22, 435]], float))
-    kt = frame_tiles((720, 1280), kb)[1:]
+    kt = keyboard_tiles((720, 1280), kb)
     key_w = kb.width_px / 52
-    assert {round(t.side / key_w) for t in kt} == {14, 20}
+    assert {round(t.side / key_w) for t in kt} == {17, 22, 28}
     assert min(t.y0 for t in kt) <= 288 and max(t.y0 + t.side for t in kt) >= 452
+    both = frame_tiles((720, 1280), kb)
+    only = frame_tiles((720, 1280), kb, TilePlan(with_keyboard="keyboard"))
+    assert only[1:] == kt and len(both) == len(only) + len(frame_tiles((720, 1280))) - 1
 
 
 def test_tile_input_letterbox() -> None:

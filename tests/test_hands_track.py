@@ -45,7 +45,7 @@ class ScriptedDetector:
                 return self._hand(lm, hd)
         return None
 
-    def palm_rois(self, image: np.ndarray, keyboard: object = None) -> list[Roi]:
+    def palm_rois(self, image: np.ndarray, keyboard: object = None, plan: object = None) -> list[Roi]:
         frame = int(image[0])
         self.palm_calls.append(frame)
         return [roi_from_landmarks(lm) for lm, _ in self.script.get(frame, [])]

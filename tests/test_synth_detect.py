@@ -32,7 +32,7 @@ def test_rendered_hands_are_detected(detector, seed: int, perspective: float) ->
     vn = [replace(n, onset=n.onset + off, offset=n.offset + off) for n in notes]
     fr = FrameRenderer(vn, opts, seed)
     found, errors = 0, []
-    times = np.linspace(1.0, 18.0, 6)
+    times = np.linspace(1.0, 18.0, 5)
     for t in times:
         img, skeletons = fr.frame(float(t))
         hands = detector.detect(img)

@@ -108,8 +108,10 @@ def load_catalog(path: Path, roots: list[Path] | None = None) -> list[CatalogEnt
     if len(ids) != len(set(ids)):
         dup = next(i for i in ids if ids.count(i) > 1)
         raise InputError(f"invalid catalog {path}: duplicate video_id {dup!r}")
+    from apfd.config import settings
+
     base = path.resolve().parent
-    allowed = [base, *(roots or [])]
+    allowed = [base, *(roots or []), *settings().allowed_roots]
     out = []
     for e in catalog.videos:
         updates = {k: str(resolve_local(v, base, allowed)) for k, v in e.locations().items()

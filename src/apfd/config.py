@@ -22,6 +22,7 @@ class Settings(BaseSettings):
     prefect_home: Path | None = None  # default: HOME/.prefect
     catalog: Path | None = None  # default: HOME/catalog.yaml
     inbox: Path | None = None  # drop NAME.mp4 + NAME.mid here; default: HOME/data/inbox
+    allowed_roots: list[Path] = []  # folders catalog paths may point into, besides the catalog's own (JSON list)
     keyboard_frames: int = 24  # frames combined to find the keyboard
     seed: int = 0
 

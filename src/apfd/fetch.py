@@ -36,6 +36,18 @@ def file_url_path(url: str) -> Path:
     return Path(unquote(parsed.path))
 
 
+class _QuietLogger:
+    """yt-dlp prints errors itself even when quiet; ours become one InputError line."""
+
+    def debug(self, msg: str) -> None: ...
+
+    def info(self, msg: str) -> None: ...
+
+    def warning(self, msg: str) -> None: ...
+
+    def error(self, msg: str) -> None: ...
+
+
 class Downloader:
     """Fetches one URL into a folder; subclass or replace ``_download`` to change transport."""
 
@@ -70,6 +82,7 @@ class Downloader:
             "noprogress": True,
             "socket_timeout": 20,
             "retries": 2,
+            "logger": _QuietLogger(),
         }
         try:
             with yt_dlp.YoutubeDL(options) as ydl:

@@ -25,8 +25,6 @@ from apfd.video import probe, read_frames, sample_frame_indices
 
 #: Centres of the five black keys of an octave, white-key units from its C.
 _BLACK_CENTRES = np.array([1.5, 3.5, 6.5, 8.5, 10.5]) * 7.0 / 12.0
-#: Semitone of each black key class (C#, D#, F#, G#, A#).
-_BLACK_SEMITONE = np.array([1, 3, 6, 8, 10])
 #: Semitone of each white key of an octave (C D E F G A B).
 _WHITE_SEMITONE = np.array([0, 2, 4, 5, 7, 9, 11])
 _MIN_BLACK_KEYS = 7  # fewer matched black keys (about 1.5 octaves) is not evidence of a keyboard
@@ -44,22 +42,18 @@ class _Blob:
     slope of its centre line, ``slope`` = dx/dy, and its mean width.
     """
 
-    xm: float  # centre x at mid height
+    cx: float  # centre x at mid height
     y0: float
     y1: float
     w: float
     slope: float = 0.0
 
     @property
-    def cx(self) -> float:
-        return self.xm
-
-    @property
     def h(self) -> float:
         return self.y1 - self.y0
 
     def x_at(self, y: float) -> float:
-        return self.xm + self.slope * (y - 0.5 * (self.y0 + self.y1))
+        return self.cx + self.slope * (y - 0.5 * (self.y0 + self.y1))
 
 
 @dataclass(frozen=True)
@@ -79,11 +73,7 @@ class _KeyRow:
 
 
 def combine_frames(frames: list[np.ndarray]) -> np.ndarray:
-    """Per-pixel median of the frames' brightness: removes hands and effects that move.
-
-    Brightness is the largest colour channel, so a white key lit in colour (a
-    common video effect) stays bright while black keys stay dark.
-    """
+    """Per-pixel median of the frames' grey levels: removes hands and effects that move."""
     if not frames:
         raise NoKeyboardError("no keyboard found in 0 sampled frames")
     grey = [f if f.ndim == 2 else cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in frames]
@@ -200,6 +190,7 @@ def _match_pattern(t: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
             res = np.abs(u - uc)
             good = np.zeros(n, dtype=bool)
             good[lo:hi] = res[lo:hi] < 0.3
+            # one blob per key among the accepted ones (the others get unique dummy indices)
             good &= ~_duplicated(np.where(good, idx, -10**6 - np.arange(n)), res)
             if good.sum() < 3:
                 break
@@ -313,7 +304,7 @@ def _edge_crossings(grey: np.ndarray, b: _Blob, y: float) -> tuple[float, float]
     xc = b.x_at(y)
     xa, xb = int(max(0, xc - pad)), int(min(W, xc + pad + 1))
     prof = grey[max(0, yi - 1): yi + 2, xa:xb].astype(np.float32).mean(axis=0)
-    c = int(round(b.x_at(y))) - xa
+    c = int(round(xc)) - xa
     if not 0 < c < len(prof) - 1:
         return None
     inner = float(prof[max(0, c - 1): c + 2].min())
@@ -396,7 +387,8 @@ class _Rectified:
         return self.img[ra:rb, ca:cb], self.valid[ra:rb, ca:cb]
 
 
-def _rectify(grey: np.ndarray, hmat: np.ndarray, u_range: tuple[float, float], v_range: tuple[float, float]) -> _Rectified:
+def _rectify(grey: np.ndarray, hmat: np.ndarray, u_range: tuple[float, float],
+             v_range: tuple[float, float]) -> _Rectified:
     """Sample the image on a regular rectified grid (for profiles along and across keys)."""
     u0, u1 = u_range
     v0, v1 = v_range
@@ -695,8 +687,8 @@ def detect_keyboard(frames: list[np.ndarray], pitch_range: tuple[int, int] | Non
     if hmat is None:
         raise NoKeyboardError(f"no keyboard found in {n} sampled frames")
     umin, umax = float(row.u_centre.min()), float(row.u_centre.max())
-    span = umax - umin
-    u_range, v_range = (umin - span - 10, umax + span + 10), (-0.4, 2.0)
+    extra = max(2.0, 57.0 - (umax - umin)) + 2.0  # no keyboard has more than 57 white keys
+    u_range, v_range = (umin - extra, umax + extra), (-0.4, 2.0)
     rect, back, front, ext = _measure(grey, hmat, row, u_range, v_range)
     better = _refit_on_gaps(hmat, rect, ext, back, front)
     if better is not None:

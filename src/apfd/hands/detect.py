@@ -70,24 +70,39 @@ def grid_tiles(x_lo: float, x_hi: float, y_lo: float, y_hi: float, side: float,
 #: Tile sides as fractions of the frame height (no keyboard): a tile works best
 #: at 2.5-3 hand sizes, and hands span 0.15-0.3 of the height in these videos.
 FRAME_TILE_SIDES = (2 / 3, 1 / 2)
-#: Tile sides in white-key widths when the keyboard is known (a hand ~ 6.5 keys).
-KEYBOARD_TILE_SIDES = (14.0, 20.0)
+#: Tile sides in white-key widths when the keyboard is known: a hand spans
+#: 6-8.5 white keys in piano-hands (median 7.4), so these are 2.3-3.8 hands.
+KEYBOARD_TILE_SIDES = (17.0, 22.0, 28.0)
+
+
+@dataclass(frozen=True)
+class TilePlan:
+    """Which tiles the palm detector sees.
+
+    ``frame_sides``: fractions of the frame height, tiling its lower two
+    thirds; ``keyboard_sides``: white-key widths, tiling the keyboard band;
+    ``with_keyboard``: which of the two sets to use when a keyboard is known
+    ("keyboard" alone is cheaper, "both" finds more hands in still images).
+    """
+
+    frame_sides: tuple[float, ...] = FRAME_TILE_SIDES
+    keyboard_sides: tuple[float, ...] = KEYBOARD_TILE_SIDES
+    overlap: float = 0.5
+    with_keyboard: str = "both"
 
 
 def frame_tiles(shape: tuple[int, ...], keyboard: KeyboardGeometry | None = None,
-                sides: Sequence[float] | None = None, overlap: float = 0.5) -> list[Tile]:
-    """Letterboxed whole frame plus tiles over where the hands are expected.
-
-    Without a keyboard the tiles cover the lower two thirds of the frame; the
-    ``sides`` are fractions of the frame height (keyboard: white-key widths).
-    """
+                plan: TilePlan = TilePlan()) -> list[Tile]:
+    """Letterboxed whole frame plus tiles over where the hands are expected."""
     h, w = shape[:2]
     side = max(h, w)
     tiles = [Tile((w - side) / 2, (h - side) / 2, side)]
     if keyboard is not None:
-        return tiles + keyboard_tiles(shape, keyboard, sides or KEYBOARD_TILE_SIDES, overlap)
-    for f in sides or FRAME_TILE_SIDES:
-        tiles += grid_tiles(0, w, h / 3, h, f * h, overlap)
+        tiles += keyboard_tiles(shape, keyboard, plan.keyboard_sides, plan.overlap)
+        if plan.with_keyboard == "keyboard":
+            return tiles
+    for f in plan.frame_sides:
+        tiles += grid_tiles(0, w, h / 3, h, f * h, plan.overlap)
     return tiles
 
 
@@ -229,9 +244,8 @@ class HandDetector:
                  refine_presence: float = 0.05, retry: bool = True,
                  mirror: bool = False, palm_model: ModelFn | None = None,
                  landmark_model: ModelFn | None = None, box_margin: float = 0.05,
-                 tile_sides: Sequence[float] | None = None, tile_overlap: float = 0.5) -> None:
-        self.tile_sides = tile_sides
-        self.tile_overlap = tile_overlap
+                 tiles: TilePlan = TilePlan()) -> None:
+        self.tiles = tiles
         self.palm = PalmModel(palm_model or default_runner("palm"), min_score, nms_iou)
         self.landmarks = LandmarkModel(landmark_model or default_runner("landmark"), mirror=mirror)
         self.min_presence = min_presence
@@ -242,9 +256,10 @@ class HandDetector:
         self.retry = retry
         self.box_margin = box_margin
 
-    def palm_rois(self, image_bgr: np.ndarray, keyboard: KeyboardGeometry | None = None) -> list[Roi]:
+    def palm_rois(self, image_bgr: np.ndarray, keyboard: KeyboardGeometry | None = None,
+                  plan: TilePlan | None = None) -> list[Roi]:
         """Candidate hand regions from the tiled palm detector, best first."""
-        tiles = frame_tiles(image_bgr.shape, keyboard, self.tile_sides, self.tile_overlap)
+        tiles = frame_tiles(image_bgr.shape, keyboard, plan or self.tiles)
         dets = self.palm(image_bgr, tiles)
         order = np.argsort(-dets.scores)[: self.max_candidates]
         return [roi_from_palm(dets.boxes[i], dets.keypoints[i]) for i in order]

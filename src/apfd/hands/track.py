@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from apfd.errors import InputError
-from apfd.hands.detect import Hand, HandDetector, iou_matrix, right_score
+from apfd.hands.detect import Hand, HandDetector, TilePlan, iou_matrix, right_score
 from apfd.hands.roi import Roi, roi_from_landmarks
 from apfd.keys import KeyboardGeometry
 
@@ -135,6 +135,9 @@ class TrackerParams:
     same_hand_iou: float = 0.3
     slot_memory: int = 50  # frames a lost slot's last position still counts
     fps: float = 25.0
+    #: palm search tiles: the keyboard band alone when known (searches repeat
+    #: over frames, so the cheaper set suffices)
+    tiles: TilePlan = field(default_factory=lambda: TilePlan(with_keyboard="keyboard"))
 
 
 @dataclass
@@ -260,7 +263,7 @@ def step(det: HandDetector, image: np.ndarray, frame: int, keyboard: KeyboardGeo
 def _new_tracks(det: HandDetector, image: np.ndarray, keyboard: KeyboardGeometry | None,
                 kept: list[_Track], params: TrackerParams) -> list[_Track]:
     """Hands found by the palm detector that no current track already follows."""
-    rois = [r for r in det.palm_rois(image, keyboard)
+    rois = [r for r in det.palm_rois(image, keyboard, plan=params.tiles)
             if not any(_inside(r, t.hand.box) for t in kept)]
     if not rois:
         return []

@@ -1,0 +1,394 @@
+"""The appendix-style overlay video: keyboard, hands and the finger that played each key.
+
+A reader checks a video's fingering by eye: every pressed key is filled in the
+colour of its finger (the same colour as that fingertip's dot), with its note
+name and confidence beside it. Frames are decoded, drawn and encoded one at a
+time, so a long video never sits in memory; a preview PNG and a short clip can
+be written in the same pass.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pyarrow as pa
+
+from apfd.contract import FINGERS
+from apfd.errors import InputError
+from apfd.keys import KeyboardGeometry, note_name
+
+#: One BGR colour per finger, in contract order L1..L5, R1..R5 (key fills and fingertip dots).
+FINGER_COLOURS: tuple[tuple[int, int, int], ...] = (
+    (75, 25, 230),    # L1 red
+    (48, 130, 245),   # L2 orange
+    (25, 225, 255),   # L3 yellow
+    (75, 180, 60),    # L4 green
+    (240, 240, 70),   # L5 cyan
+    (200, 130, 0),    # R1 blue
+    (180, 30, 145),   # R2 purple
+    (230, 50, 240),   # R3 magenta
+    (40, 110, 170),   # R4 brown
+    (0, 128, 128),    # R5 olive
+)
+UNKNOWN_COLOUR = (160, 160, 160)  # a pressed key whose finger is not known
+HAND_COLOURS = ((250, 206, 135), (144, 238, 144))  # BGR light blue = left, light green = right
+FILL_ALPHA = 0.5
+BOX_MARGIN = 0.05
+
+#: MediaPipe's 21-landmark hand connections.
+HAND_CONNECTIONS: tuple[tuple[int, int], ...] = (
+    (0, 1), (1, 2), (2, 3), (3, 4),
+    (0, 5), (5, 6), (6, 7), (7, 8),
+    (5, 9), (9, 10), (10, 11), (11, 12),
+    (9, 13), (13, 14), (14, 15), (15, 16),
+    (13, 17), (0, 17), (17, 18), (18, 19), (19, 20),
+)
+FINGERTIPS = (4, 8, 12, 16, 20)
+
+
+def finger_index(hand: str | None, finger: int | None) -> int | None:
+    """Contract index (0..9) of a hand/finger, None when unknown."""
+    if hand not in ("L", "R") or finger is None or not 1 <= int(finger) <= 5:
+        return None
+    return (0 if hand == "L" else 5) + int(finger) - 1
+
+
+@dataclass(frozen=True)
+class Presses:
+    """The notes as arrays in video time, for finding the keys down in a frame."""
+
+    pitch: np.ndarray
+    start: np.ndarray
+    end: np.ndarray
+    finger: np.ndarray  # contract index 0..9, -1 unknown
+    confidence: np.ndarray  # NaN unknown
+
+    @classmethod
+    def from_table(cls, notes: pa.Table) -> "Presses":
+        d = notes.select(["pitch", "onset_s", "offset_s", "video_time_s", "hand", "finger", "confidence"]).to_pydict()
+        start = np.asarray(d["video_time_s"], dtype=np.float64)
+        dur = np.maximum(np.asarray(d["offset_s"], np.float64) - np.asarray(d["onset_s"], np.float64), 0.0)
+        fi = [finger_index(h, f) for h, f in zip(d["hand"], d["finger"])]
+        return cls(np.asarray(d["pitch"], dtype=np.int64), start, start + dur,
+                   np.array([-1 if i is None else i for i in fi], dtype=np.int64),
+                   np.array([np.nan if c is None else c for c in d["confidence"]], dtype=np.float64))
+
+    def active(self, t: float) -> np.ndarray:
+        """Indices of the notes sounding at video time ``t`` (at least one frame each)."""
+        return np.nonzero((self.start <= t) & ((t < self.end) | (np.abs(t - self.start) < 1e-9)))[0]
+
+    def busiest_time(self, times: np.ndarray) -> float:
+        """The frame time with the most keys down (fingered ones first): the preview frame."""
+        if len(self.start) == 0 or len(times) == 0:
+            return float(times[len(times) // 2]) if len(times) else 0.0
+        down = (self.start[None, :] <= times[:, None]) & (times[:, None] < self.end[None, :])
+        score = (down & (self.finger >= 0)[None, :]).sum(1) * 1000 + down.sum(1)
+        return float(times[int(np.argmax(score))])
+
+    def busiest_window(self, seconds: float, duration: float) -> float:
+        """Start of the ``seconds`` window with the most fingered onsets: the clip."""
+        if duration <= seconds or len(self.start) == 0:
+            return 0.0
+        starts = np.arange(0.0, duration - seconds + 1e-9, 0.25)
+        fingered = self.start[self.finger >= 0]
+        counts = [np.count_nonzero((fingered >= s) & (fingered < s + seconds)) for s in starts]
+        return float(starts[int(np.argmax(counts))])
+
+
+class OverlayPainter:
+    """Draws one frame's overlay; the keyboard layer is drawn once and pasted."""
+
+    def __init__(self, keyboard: KeyboardGeometry, shape: tuple[int, int]) -> None:
+        from apfd.keyboard import draw_keyboard
+
+        self.keyboard = keyboard
+        self.shape = shape
+        self.polygons = {p: np.round(poly).astype(np.int32) for p, poly in keyboard.key_polygons().items()}
+        layer = draw_keyboard(np.zeros((*shape, 3), np.uint8), keyboard)
+        self.layer_mask = layer.any(axis=2)
+        self.layer = layer
+        self.scale = float(np.clip(keyboard.width_px / 2000.0, 0.3, 0.8))
+        self.label_y = int(max(12, keyboard.corners[:2, 1].min() - 6))
+
+    def draw(self, frame: np.ndarray, presses: Presses, active: np.ndarray,
+             hands: np.ndarray | None) -> np.ndarray:
+        """Overlay on a copy of ``frame``: key fills, outlines, hands, labels."""
+        out = frame.copy()
+        self.fill_keys(out, presses, active)
+        out[self.layer_mask] = self.layer[self.layer_mask]
+        if hands is not None:
+            for side in (0, 1):
+                draw_hand(out, hands[side], side)
+        self.labels(out, presses, active)
+        return out
+
+    def fill_keys(self, img: np.ndarray, presses: Presses, active: np.ndarray) -> None:
+        if len(active) == 0:
+            return
+        tint = img.copy()
+        mask = np.zeros(img.shape[:2], np.uint8)
+        for i in active:
+            poly = self.polygons.get(int(presses.pitch[i]))
+            if poly is None:
+                continue
+            f = int(presses.finger[i])
+            cv2.fillPoly(tint, [poly], FINGER_COLOURS[f] if f >= 0 else UNKNOWN_COLOUR)
+            cv2.fillPoly(mask, [poly], 255)
+        sel = mask > 0
+        img[sel] = (FILL_ALPHA * tint[sel] + (1.0 - FILL_ALPHA) * img[sel] + 0.5).astype(np.uint8)
+
+    def labels(self, img: np.ndarray, presses: Presses, active: np.ndarray) -> None:
+        order = sorted(active, key=lambda i: int(presses.pitch[i]))
+        for k, i in enumerate(order):
+            poly = self.polygons.get(int(presses.pitch[i]))
+            if poly is None:
+                continue
+            f = int(presses.finger[i])
+            conf = presses.confidence[i]
+            text = f"{note_name(int(presses.pitch[i]))} {FINGERS[f] if f >= 0 else '?'}"
+            if np.isfinite(conf):
+                text += f" {conf:.2f}"
+            (tw, th), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, self.scale, 1)
+            x = int(np.clip(poly[:, 0].mean() - tw / 2, 0, max(0, img.shape[1] - tw)))
+            y = max(th + 2, self.label_y - (k % 3) * (th + 6))
+            colour = FINGER_COLOURS[f] if f >= 0 else UNKNOWN_COLOUR
+            cv2.rectangle(img, (x - 2, y - th - 3), (x + tw + 2, y + 3), (0, 0, 0), -1)
+            cv2.putText(img, text, (x, y), cv2.FONT_HERSHEY_SIMPLEX, self.scale, colour, 1, cv2.LINE_AA)
+
+
+def hand_box(points: np.ndarray, margin: float = BOX_MARGIN) -> tuple[int, int, int, int] | None:
+    """(x0, y0, x1, y1) around the 21 landmarks, grown by ``margin`` of its size each side."""
+    xy = points[:, :2]
+    if not np.isfinite(xy).all():
+        return None
+    lo, hi = xy.min(0), xy.max(0)
+    pad = (hi - lo) * margin
+    (x0, y0), (x1, y1) = np.round(lo - pad).astype(int), np.round(hi + pad).astype(int)
+    return int(x0), int(y0), int(x1), int(y1)
+
+
+def draw_hand(img: np.ndarray, points: np.ndarray, side: int) -> None:
+    """Box, skeleton and finger-coloured fingertips of one hand (0 = left, 1 = right)."""
+    box = hand_box(points)
+    if box is None:
+        return
+    colour = HAND_COLOURS[side]
+    cv2.rectangle(img, box[:2], box[2:], colour, 2, cv2.LINE_AA)
+    cv2.putText(img, "L" if side == 0 else "R", (box[0] + 3, box[1] + 16), cv2.FONT_HERSHEY_SIMPLEX,
+                0.55, colour, 2, cv2.LINE_AA)
+    pts = np.round(points[:, :2]).astype(np.int32)
+    for a, b in HAND_CONNECTIONS:
+        cv2.line(img, tuple(pts[a]), tuple(pts[b]), colour, 2, cv2.LINE_AA)
+    for j, p in enumerate(pts):
+        if j not in FINGERTIPS:
+            cv2.circle(img, tuple(p), 2, (255, 255, 255), -1, cv2.LINE_AA)
+    for f, j in enumerate(FINGERTIPS):
+        cv2.circle(img, tuple(pts[j]), 5, FINGER_COLOURS[side * 5 + f], -1, cv2.LINE_AA)
+        cv2.circle(img, tuple(pts[j]), 5, (0, 0, 0), 1, cv2.LINE_AA)
+
+
+# -- encoding -------------------------------------------------------------------
+
+def even_size(width: int, height: int, max_width: int | None = None) -> tuple[int, int]:
+    """Output size: scaled down to ``max_width`` if given, both even (yuv420p needs it)."""
+    if max_width is not None and width > max_width:
+        height, width = int(round(height * max_width / width)), max_width
+    return max(2, width - width % 2), max(2, height - height % 2)
+
+
+class Mp4Writer:
+    """H.264/yuv420p mp4 that browsers play, written to a temporary file and renamed on close."""
+
+    def __init__(self, path: Path, fps: float, size: tuple[int, int], crf: int = 23) -> None:
+        import av
+
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".mp4", dir=self.path.parent)
+        os.close(fd)
+        self.tmp = Path(tmp)
+        self.size = size
+        self.container = av.open(str(self.tmp), mode="w", format="mp4", options={"movflags": "+faststart"})
+        self.stream = self.container.add_stream("libx264", rate=Fraction(fps).limit_denominator(1001))
+        self.stream.width, self.stream.height = size
+        self.stream.pix_fmt = "yuv420p"
+        self.stream.options = {"crf": str(crf), "preset": "veryfast", "profile": "high"}
+        self.n = 0
+
+    def write(self, bgr: np.ndarray) -> None:
+        import av
+
+        if (bgr.shape[1], bgr.shape[0]) != self.size:
+            bgr = cv2.resize(bgr, self.size, interpolation=cv2.INTER_AREA)
+        frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(bgr), format="bgr24")
+        frame.pts = self.n
+        self.n += 1
+        for pkt in self.stream.encode(frame):
+            self.container.mux(pkt)
+
+    def close(self) -> None:
+        for pkt in self.stream.encode():
+            self.container.mux(pkt)
+        self.container.close()
+        os.replace(self.tmp, self.path)
+
+    def abort(self) -> None:
+        try:
+            self.container.close()
+        except Exception:  # the file is discarded anyway
+            pass
+        self.tmp.unlink(missing_ok=True)
+
+
+@contextmanager
+def _writers(specs: list[tuple[Path, float, tuple[int, int], int]]) -> Iterator[list[Mp4Writer]]:
+    writers: list[Mp4Writer] = []
+    try:
+        for spec in specs:
+            writers.append(Mp4Writer(*spec))
+        yield writers
+        for w in writers:
+            w.close()
+    except BaseException:
+        for w in writers:
+            w.abort()
+        raise
+
+
+def write_png(path: Path, image: np.ndarray) -> None:
+    from apfd.contract import atomic_write_bytes
+
+    ok, buf = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 9])
+    if not ok:
+        raise InputError(f"could not encode preview image {path}")
+    atomic_write_bytes(Path(path), buf.tobytes())
+
+
+@dataclass
+class OverlayResult:
+    video: Path | None
+    n_frames: int
+    preview: Path | None = None
+    preview_time_s: float | None = None
+    clip: Path | None = None
+    clip_start_s: float | None = None
+
+
+def render_overlay_arrays(video: Path, keyboard: KeyboardGeometry, landmarks: np.ndarray | None,
+                          notes: pa.Table, out_path: Path | None, *, preview: Path | None = None,
+                          clip: Path | None = None, clip_seconds: float = 5.0, small_width: int | None = None,
+                          crf: int = 23, progress: Callable[[int, int], None] | None = None) -> OverlayResult:
+    """Overlay from in-memory results (what ``apfd extract`` holds before writing).
+
+    ``landmarks`` is [n_frames, 2, 21, >=2] in image pixels (NaN unseen) or None.
+    ``out_path`` None writes only the preview and/or clip; ``small_width`` scales those two.
+    """
+    from apfd.video import iter_frames, probe
+
+    info = probe(video)
+    if out_path is None and preview is None and clip is None:
+        raise InputError("nothing to write: give an output video, a preview or a clip")
+    presses = Presses.from_table(notes)
+    times = np.arange(info.n_frames) / info.fps
+    preview_t = presses.busiest_time(times) if preview is not None else None
+    preview_i = int(round(preview_t * info.fps)) if preview_t is not None else -1
+    clip_t = presses.busiest_window(clip_seconds, info.duration_s) if clip is not None else None
+    clip_range = (range(int(round(clip_t * info.fps)), int(round((clip_t + clip_seconds) * info.fps)))
+                  if clip_t is not None else range(0))
+    painter = OverlayPainter(keyboard, (info.height, info.width))
+    full = even_size(info.width, info.height)
+    small = even_size(info.width, info.height, small_width)
+    specs: list[tuple[Path, float, tuple[int, int], int]] = []
+    if out_path is not None:
+        specs.append((Path(out_path), info.fps, full, crf))
+    if clip is not None:
+        specs.append((Path(clip), info.fps, small, crf))
+    last = max(info.n_frames, clip_range.stop if clip is not None else 0, preview_i + 1)
+    stop = None if out_path is not None else last
+    n = 0
+    preview_img = None
+    with _writers(specs) as writers:
+        main = writers[0] if out_path is not None else None
+        clip_w = writers[-1] if clip is not None else None
+        for i, frame in iter_frames(info.path, 0, stop):
+            hands = landmarks[i] if landmarks is not None and i < len(landmarks) else None
+            img = painter.draw(frame, presses, presses.active(i / info.fps), hands)
+            img = img[: full[1], : full[0]]
+            if main is not None:
+                main.write(img)
+            if clip_w is not None and i in clip_range:
+                clip_w.write(img)
+            if i == preview_i:
+                preview_img = img
+            n += 1
+            if progress is not None:
+                progress(n, info.n_frames)
+        if n == 0:
+            raise InputError(f"video has no decodable frames: {video}")
+    if preview is not None:
+        if preview_img is None:
+            raise InputError(f"preview frame {preview_i} could not be decoded from {video}")
+        if small != full:
+            preview_img = cv2.resize(preview_img, small, interpolation=cv2.INTER_AREA)
+        write_png(Path(preview), preview_img)
+    return OverlayResult(Path(out_path) if out_path is not None else None, n, Path(preview) if preview else None,
+                         preview_t, Path(clip) if clip else None, clip_t)
+
+
+@dataclass
+class Results:
+    """What ``apfd extract --out DIR`` wrote, loaded for drawing and review."""
+
+    keyboard: KeyboardGeometry
+    notes: pa.Table
+    landmarks: np.ndarray | None
+    fps: float
+    width: int
+    height: int
+    video_id: str
+
+
+def load_results(results_dir: Path) -> Results:
+    """Read ``video.json``, ``notes.parquet`` and (when present) ``hands.npz`` of a results folder."""
+    from apfd.contract import read_notes, read_video_meta
+    from apfd.hands.track import HandTrack
+
+    d = Path(results_dir)
+    if not d.is_dir():
+        raise InputError(f"results folder not found: {d}")
+    for name in ("video.json", "notes.parquet"):
+        if not (d / name).is_file():
+            raise InputError(f"{d} has no {name}: is it an 'apfd extract --out' folder?")
+    try:
+        meta = read_video_meta(d / "video.json")
+        notes = read_notes(d / "notes.parquet")
+    except (ValueError, OSError, pa.ArrowException) as exc:
+        raise InputError(f"unreadable results in {d}: {str(exc).splitlines()[0]}") from None
+    landmarks = HandTrack.load(d / "hands.npz").landmarks if (d / "hands.npz").is_file() else None
+    return Results(KeyboardGeometry.from_json(meta.keyboard.model_dump()), notes, landmarks,
+                   meta.fps, meta.width, meta.height, meta.video_id)
+
+
+def check_video_matches(video: Path, results: Results) -> None:
+    """Refuse a video whose size differs from the one the results were extracted from."""
+    from apfd.video import probe
+
+    info = probe(video)
+    if (info.width, info.height) != (results.width, results.height):
+        raise InputError(f"video {video} is {info.width}x{info.height} but the results are for "
+                         f"{results.width}x{results.height}: wrong --video?")
+
+
+def render_overlay(video: Path, results: Path | Results, out_path: Path | None, **kwargs) -> OverlayResult:
+    """Overlay from a results folder (or loaded ``Results``); options as ``render_overlay_arrays``."""
+    res = results if isinstance(results, Results) else load_results(Path(results))
+    check_video_matches(video, res)
+    return render_overlay_arrays(video, res.keyboard, res.landmarks, res.notes, out_path, **kwargs)
