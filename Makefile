@@ -10,7 +10,7 @@ export PREFECT_SERVER_ANALYTICS_ENABLED := false
 export PREFECT_LOCAL_STORAGE_PATH ?= $(CURDIR)/.apfd-cache/results
 export PREFECT_RESULTS_PERSIST_BY_DEFAULT := true
 
-.PHONY: run test install models models-check eval-synthetic clean
+.PHONY: run test install models models-check eval-synthetic server worker deploy clean
 
 $(STAMP): pyproject.toml requirements.lock
 	$(PYTHON) -m venv $(VENV)
@@ -41,3 +41,17 @@ clean:
 # Accuracy on rendered performances with known fingering (several seeds, no offset hint).
 eval-synthetic: $(STAMP)
 	scripts/eval_synthetic.sh 20 1 2 3
+
+# A local Prefect server on loopback, a process worker, and the deployments of deploy/prefect.yaml.
+PREFECT_PORT ?= 4200
+SERVER_API   := http://127.0.0.1:$(PREFECT_PORT)/api
+
+server: $(STAMP)
+	$(BIN)/prefect server start --host 127.0.0.1 --port $(PREFECT_PORT)
+
+worker: $(STAMP)
+	PREFECT_API_URL=$(SERVER_API) $(BIN)/prefect worker start --pool apfd-process --type process
+
+deploy: $(STAMP)
+	PREFECT_API_URL=$(SERVER_API) $(BIN)/prefect work-pool create apfd-process --type process --overwrite
+	PREFECT_API_URL=$(SERVER_API) APFD_REPO=$(CURDIR) $(BIN)/prefect --no-prompt deploy --prefect-file deploy/prefect.yaml --all

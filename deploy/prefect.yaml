@@ -1,25 +1,48 @@
-# Prefect deployments for APFD (`make deploy` from the repository root, against a running server).
-# The build flow refreshes the dataset nightly from catalog.yaml; `extract` runs one video on demand.
+# Prefect deployments for APFD. From the repository root, with a server running (`make server`):
+#   make deploy          # creates the process work pool and these deployments
+#   make worker          # runs them
+#   prefect deployment run 'refresh/nightly'
+# The repository root is the working directory of every run (APFD_REPO, set by `make deploy`);
+# APFD_* settings in the worker's environment (APFD_DATASET, APFD_CATALOG, APFD_INBOX, ...) apply.
 name: apfd
 prefect-version: 3.1.0
 
 pull:
   - prefect.deployments.steps.set_working_directory:
-      directory: "{{ $APFD_HOME }}"
+      directory: "{{ $APFD_REPO }}"
 
 deployments:
   - name: nightly
-    entrypoint: flows/build_dataset.py:build_dataset
-    description: Rebuild the APFD dataset from the catalog; unchanged videos are cache hits.
-    parameters:
-      catalog: catalog.yaml
+    entrypoint: flows/refresh.py:refresh
+    description: >-
+      Extract the catalog's and the inbox's new or changed videos and commit the dataset once;
+      unchanged videos are not recomputed, and a refresh with nothing new makes no version.
     schedules:
       - cron: "0 3 * * *"
         timezone: UTC
+    triggers:
+      # the inbox watcher announces new videos; refresh them without waiting for the night
+      - type: event
+        enabled: true
+        match:
+          prefect.resource.id: "apfd.video.*"
+        expect:
+          - apfd.video.discovered
+        threshold: 1
+        within: 0
     work_pool:
       name: apfd-process
+
+  - name: every-minute
+    entrypoint: flows/refresh.py:watch_inbox
+    description: Emit apfd.video.discovered for every inbox video the dataset does not hold yet.
+    schedules:
+      - interval: 60
+    work_pool:
+      name: apfd-process
+
   - name: one-video
     entrypoint: flows/extract.py:extract
-    description: Extract one video (parameters video, midi, out_dir).
+    description: Extract one video (parameters video, midi, out_dir; optional audio, offset, video_id).
     work_pool:
       name: apfd-process

@@ -118,7 +118,6 @@ def test_musicxml_has_one_mark_per_fingered_note(tmp_path: Path) -> None:
             pitches = [p.midi for p in el.pitches] if isinstance(el, chord.Chord) else [el.pitch.midi]
             marks += [(pitches[k], int(f.fingerNumber), staff) for k, f in enumerate(fingerings)]
     expected = sorted((r["pitch"], r["finger"], r["hand"]) for r in fingered)
-    # chords merge struck-together duplicates of a pitch; the random sample has none in one hand
     assert sorted(marks) == expected
 
 
@@ -138,10 +137,11 @@ def test_midi_marks_round_trip(tmp_path: Path) -> None:
     assert n == sum(r["finger"] is not None for r in rows)
     back = read_midi_marks(tmp_path / "v.mid")
     assert len(back) == len(rows)
-    got = sorted((round(b.onset, 2), b.pitch, b.hand, b.finger) for b in back)
-    want = sorted((round(r["onset_s"], 2), r["pitch"], r["hand"] if r["finger"] is not None else None, r["finger"])
-                  for r in rows)
-    assert got == want
+    got = sorted(back, key=lambda b: (b.pitch, b.onset))
+    want = sorted(rows, key=lambda r: (r["pitch"], r["onset_s"]))
+    for b, r in zip(got, want):
+        assert b.pitch == r["pitch"] and abs(b.onset - r["onset_s"]) < 2e-3 and b.velocity == r["velocity"]
+        assert (b.hand, b.finger) == ((r["hand"], r["finger"]) if r["finger"] is not None else (None, None))
 
 
 def test_pig_note_is_a_value() -> None:

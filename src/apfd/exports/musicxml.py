@@ -4,7 +4,7 @@ A pianist opens it in MuseScore and reads the fingers: a grand staff, the right
 hand's notes on the treble staff and the left hand's on the bass (notes of no
 known hand go by pitch, middle C up to treble, and get no mark). Onsets are
 quantised to a sixteenth grid at one tempo (estimated or given); notes struck
-together form a chord, and a chord lasts until the same staff's next onset at
+together form a chord (a pitch struck twice in one step moves to the next), and a chord lasts until the same staff's next onset at
 most, so every staff is one voice that any reader lays out.
 """
 
@@ -61,10 +61,17 @@ def _staff_notes(table: pa.Table, bpm: float) -> dict[str, list[_Note]]:
 
 
 def _chords(notes: list[_Note]) -> list[tuple[float, float, list[_Note]]]:
-    """(start, length, notes) per onset; a chord ends by the next onset; one note per pitch."""
+    """(start, length, notes) per onset; a chord ends by the next onset.
+
+    A pitch struck twice within one grid step moves to the next free step, so each note
+    (and its fingering) is kept.
+    """
     by_start: dict[float, dict[int, _Note]] = {}
-    for n in notes:
-        by_start.setdefault(n.start, {}).setdefault(n.pitch, n)
+    for n in sorted(notes, key=lambda n: n.start):
+        start = n.start
+        while n.pitch in by_start.get(start, {}):
+            start += GRID
+        by_start.setdefault(start, {})[n.pitch] = n
     starts = sorted(by_start)
     out = []
     for k, s in enumerate(starts):

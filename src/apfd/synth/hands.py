@@ -31,7 +31,9 @@ TIPS = (4, 8, 12, 16, 20)
 #: Resting tip depth (rectified y) per finger 1..5 when the hand plays white keys.
 REST_Y = np.array([0.90, 0.75, 0.71, 0.74, 0.80])
 #: How far up the first phalanx the skin between the fingers reaches (share of MCP->PIP).
-WEB = 0.45
+WEB = 0.25
+#: Strength of the light ridge along fingers and thumb (share of the way to white).
+RIDGE = 0.12
 #: How far a released finger hovers toward the front (rectified y).
 LIFT_Y = 0.035
 
@@ -427,7 +429,7 @@ def draw_hand(img: np.ndarray, s: Skeleton, skin: Skin, press: np.ndarray | None
     j, r = s.joints, s.radii
     outline = skin.shade(0.62)
     body = skin.base
-    light = skin.toward((255, 255, 255), 0.12)
+    light = skin.toward((255, 255, 255), RIDGE)
     ow = max(0.7, 0.04 * s.wrist_half_width)  # outline width, ~1.2 px at 1280 x 720
     # forearm, ending in a sleeve
     w, e = j[WRIST], s.elbow
