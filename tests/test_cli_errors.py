@@ -76,3 +76,25 @@ def test_eval_bad_input(files):
     d = files[0]
     r = run("eval", d / "not-midi.mid", d / "missing.parquet")
     assert r.returncode != 0 and r.stderr.startswith("apfd: error:") and len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("env, reason", [
+    ({"APFD_MAX_DURATION_S": "0.5"}, "over the limit of 0 s"),
+    ({"APFD_MAX_PIXELS": "1000"}, "over the limit of 1000 pixels"),
+])
+def test_limits_are_clear_errors(files, monkeypatch, env, reason):
+    d, good_midi, black, _ = files
+    for k, v in env.items():
+        monkeypatch.setenv(k, v)
+    r = run("extract", black, "--midi", good_midi, "--out", d / "limits")
+    assert r.returncode != 0 and reason in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_full_disk_is_a_clear_error_and_writes_nothing(tmp_path, monkeypatch):
+    from apfd.errors import InputError
+    from apfd.extract import check_free_space
+
+    monkeypatch.setenv("APFD_MIN_FREE_MB", str(10**12))
+    with pytest.raises(InputError, match="MB free"):
+        check_free_space(tmp_path / "out")
+    assert not (tmp_path / "out").exists()

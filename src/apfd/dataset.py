@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import datetime as dt
 import json
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -119,10 +120,34 @@ def _replace(path: Path, rows: pa.Table, ids: list[str], props: CommitProperties
         write_deltalake(str(path), rows, mode="overwrite", predicate=_in_list(ids), commit_properties=props)
 
 
+COMMIT_ATTEMPTS = 5
+
+
 def commit_build(root: Path, videos: list[dict], notes: list[pa.Table], metadata: dict,
                  version_name: str | None = None) -> str | None:
-    """Commit the changed videos' rows; return the new version name, or None if nothing changed."""
+    """Commit the changed videos' rows; return the new version name, or None if nothing changed.
+
+    Builds on one machine take turns through a lock file; writers elsewhere are caught by
+    Delta's optimistic concurrency, and the whole read-compare-write is retried on conflict.
+    """
+    from deltalake.exceptions import CommitFailedError
+    from filelock import FileLock
+
     root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    for attempt in range(COMMIT_ATTEMPTS):
+        try:
+            with FileLock(str(root / ".commit.lock"), timeout=600):
+                return _commit_once(root, videos, notes, metadata, version_name)
+        except CommitFailedError:
+            if attempt == COMMIT_ATTEMPTS - 1:
+                raise
+            time.sleep(0.2 * 2**attempt)
+    return None
+
+
+def _commit_once(root: Path, videos: list[dict], notes: list[pa.Table], metadata: dict,
+                 version_name: str | None) -> str | None:
     held = current_keys(root)
     changed = [v for v in videos if held.get(v["video_id"]) != (v["extract_key"], v["status"])]
     if not changed:

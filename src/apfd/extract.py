@@ -38,7 +38,30 @@ def safe_video_id(video_id: str | None, video: Path) -> str:
 
 
 def read_inputs(video: Path, midi: Path) -> tuple[VideoInfo, Notes]:
-    return probe(video), read_midi(midi)
+    """Probe the video (within the configured limits) and read the MIDI."""
+    from apfd.config import settings
+
+    s = settings()
+    info = probe(video)
+    if info.duration_s > s.max_duration_s:
+        raise InputError(f"video is {info.duration_s:.0f} s long, over the limit of {s.max_duration_s:.0f} s "
+                         f"(APFD_MAX_DURATION_S): {video}")
+    if info.width * info.height > s.max_pixels:
+        raise InputError(f"video frames are {info.width}x{info.height}, over the limit of {s.max_pixels} pixels "
+                         f"(APFD_MAX_PIXELS): {video}")
+    return info, read_midi(midi)
+
+
+def check_free_space(folder: Path) -> None:
+    import shutil
+
+    from apfd.config import settings
+
+    need = settings().min_free_mb
+    probe_dir = next((p for p in [Path(folder), *Path(folder).parents] if p.exists()), Path("."))
+    free_mb = shutil.disk_usage(probe_dir).free / 2**20
+    if free_mb < need:
+        raise InputError(f"only {free_mb:.0f} MB free in {probe_dir}, need {need} MB (APFD_MIN_FREE_MB)")
 
 
 def find_keyboard(info: VideoInfo, notes: Notes, n_frames: int = 24, seed: int = 0) -> KeyboardGeometry:
@@ -110,6 +133,7 @@ def write_outputs(out_dir: Path, table: pa.Table, meta: VideoMeta, track=None) -
     import pyarrow.parquet as pq
 
     out_dir = Path(out_dir)
+    check_free_space(out_dir)
     sink = pa.BufferOutputStream()
     pq.write_table(validate_notes(table), sink, compression="zstd")
     notes_bytes = sink.getvalue().to_pybytes()

@@ -448,9 +448,9 @@ def draw_hand(img: np.ndarray, s: Skeleton, skin: Skin, press: np.ndarray | None
     # palm and fingers: outlines first, then the palm body hides the finger
     # outlines inside the webs, then the finger bodies
     _poly(img, _palm_outline(s, ow), outline)
+    _poly(img, _palm_outline(s, 0.0), body)
     for a, b in chain_fingers:
         _capsule(img, j[a], j[b], r[a] + ow, r[b] + ow, outline)
-    _poly(img, _palm_outline(s, 0.0), body)
     for i, (a, b) in enumerate(chain_fingers):
         k = 1.0 - 0.05 * press[1 + i // 3]
         _capsule(img, j[a], j[b], r[a], r[b], skin.shade(k))
