@@ -180,3 +180,18 @@ def test_preview_and_clip(results: Path, rendered) -> None:
 def test_results_folder_is_loaded(results: Path) -> None:
     res = load_results(results)
     assert res.video_id == "tiny" and res.landmarks is not None and res.notes.num_rows == len(NOTES)
+
+
+def test_clip_alone_draws_only_its_frames(results: Path, tmp_path: Path) -> None:
+    res = render_overlay(results / "video.mp4", results, None, clip=tmp_path / "c.mp4", clip_seconds=0.4,
+                         small_width=160)
+    frames = decode(tmp_path / "c.mp4")
+    assert res.video is None and res.n_frames == len(frames) == 10
+    assert frames[0].shape == (120, 160, 3)
+
+
+def test_nothing_to_write_is_an_input_error(results: Path) -> None:
+    from apfd.errors import InputError
+
+    with pytest.raises(InputError, match="nothing to write"):
+        render_overlay(results / "video.mp4", results, None)

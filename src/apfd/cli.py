@@ -217,5 +217,9 @@ def evaluate(pred: Annotated[Path, typer.Argument(help="predicted notes.parquet"
     out.print(table)
 
 
+from apfd.cli_view import register as _register_view  # noqa: E402  (commands that need the app)
+
+_register_view(app)
+
 if __name__ == "__main__":
     app()

@@ -39,7 +39,8 @@ def register(app: typer.Typer) -> None:
     @one_line_errors
     def overlay(video_dir: Annotated[Path, dir_arg],
                 video: Annotated[Optional[Path], video_opt] = None,
-                out_path: Annotated[Optional[Path], typer.Option("--out", help="mp4 (default VIDEO_DIR/overlay.mp4)")] = None,
+                out_path: Annotated[Optional[Path], typer.Option("--out", help="mp4 (default: VIDEO_DIR/overlay.mp4)")]
+                = None,
                 preview: Annotated[Optional[Path], typer.Option(help="also write a preview PNG here")] = None,
                 clip: Annotated[Optional[Path], typer.Option(help="also write a short mp4 clip here")] = None,
                 clip_seconds: Annotated[float, typer.Option(help="length of the clip")] = 5.0,
@@ -75,8 +76,10 @@ def register(app: typer.Typer) -> None:
     @one_line_errors
     def export_musicxml(video_dir: Annotated[Path, dir_arg],
                         out_path: Annotated[Path, typer.Option("--out", help="MusicXML file")],
-                        bpm: Annotated[Optional[float], typer.Option(help="tempo to quantise at (default: estimated)")] = None,
-                        title: Annotated[Optional[str], typer.Option(help="title (default: the video id)")] = None) -> None:
+                        bpm: Annotated[Optional[float], typer.Option(help="quantising tempo (default: estimated)")]
+                        = None,
+                        title: Annotated[Optional[str], typer.Option(help="title (default: the video id)")]
+                        = None) -> None:
         """Write a two-staff MusicXML score with fingering marks, quantised from notes.parquet."""
         from apfd.exports import read_results_notes
         from apfd.exports.musicxml import export_musicxml as run

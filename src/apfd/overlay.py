@@ -275,7 +275,7 @@ def write_png(path: Path, image: np.ndarray) -> None:
 @dataclass
 class OverlayResult:
     video: Path | None
-    n_frames: int
+    n_frames: int  # frames drawn
     preview: Path | None = None
     preview_time_s: float | None = None
     clip: Path | None = None
@@ -311,14 +311,16 @@ def render_overlay_arrays(video: Path, keyboard: KeyboardGeometry, landmarks: np
         specs.append((Path(out_path), info.fps, full, crf))
     if clip is not None:
         specs.append((Path(clip), info.fps, small, crf))
-    last = max(info.n_frames, clip_range.stop if clip is not None else 0, preview_i + 1)
-    stop = None if out_path is not None else last
+    # without the full video, decode only up to the last frame the preview or clip needs
+    stop = None if out_path is not None else max(clip_range.stop, preview_i + 1)
     n = 0
     preview_img = None
     with _writers(specs) as writers:
         main = writers[0] if out_path is not None else None
         clip_w = writers[-1] if clip is not None else None
         for i, frame in iter_frames(info.path, 0, stop):
+            if main is None and i != preview_i and i not in clip_range:
+                continue
             hands = landmarks[i] if landmarks is not None and i < len(landmarks) else None
             img = painter.draw(frame, presses, presses.active(i / info.fps), hands)
             img = img[: full[1], : full[0]]
@@ -330,7 +332,7 @@ def render_overlay_arrays(video: Path, keyboard: KeyboardGeometry, landmarks: np
                 preview_img = img
             n += 1
             if progress is not None:
-                progress(n, info.n_frames)
+                progress(i + 1, info.n_frames if stop is None else stop)
         if n == 0:
             raise InputError(f"video has no decodable frames: {video}")
     if preview is not None:

@@ -58,7 +58,7 @@ def top_fingers(probs: list[float] | None, k: int = 3) -> list[dict]:
 
 
 def crop_box(keyboard: KeyboardGeometry, pitch: int, shape: tuple[int, int]) -> tuple[int, int, int, int]:
-    """(x0, y0, x1, y1): about 14 white keys around the key, and the hands above it."""
+    """(x0, y0, x1, y1): about 14 white keys around the key, and the hands in front of the keys."""
     lay = keyboard.layout
     cx = lay.centre_x(pitch) if lay.contains(pitch) else float(np.clip(
         lay.centre_x(max(lay.lowest_pitch, min(pitch, lay.highest_pitch))), 0, lay.n_white))
@@ -66,7 +66,7 @@ def crop_box(keyboard: KeyboardGeometry, pitch: int, shape: tuple[int, int]) -> 
     x0, x1 = pts[:, 0].min(), pts[:, 0].max()
     y_top, y_bot = pts[:, 1].min(), pts[:, 1].max()
     key_h = max(y_bot - y_top, 1.0)
-    y0, y1 = y_top - 1.6 * key_h, y_bot + 0.3 * key_h
+    y0, y1 = y_top - 0.3 * key_h, y_bot + 1.0 * key_h  # the player's hands come from the front edge
     h, w = shape
     return (int(max(0, x0)), int(max(0, y0)), int(min(w, max(x1, x0 + 2))), int(min(h, max(y1, y0 + 2))))
 
@@ -126,7 +126,8 @@ _PAGE = """<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>Review fingering: __TITLE__</title>
 <style>
 body{font-family:system-ui,sans-serif;margin:1.5em;color:#222}
-table{border-collapse:collapse}td{white-space:pre-line}td,th{border-bottom:1px solid #ddd;padding:6px 10px;vertical-align:top;text-align:left}
+table{border-collapse:collapse}td{white-space:pre-line}
+td,th{border-bottom:1px solid #ddd;padding:6px 10px;vertical-align:top;text-align:left}
 img{display:block;max-width:360px}.top span{display:inline-block;margin-right:.6em}
 .pick button{margin:1px;padding:3px 7px;border:1px solid #888;background:#fafafa;cursor:pointer}
 .pick button.on{background:#2a7;color:#fff;border-color:#2a7}#save{font-size:1.1em;padding:.4em 1em}
@@ -169,7 +170,8 @@ DATA.notes.forEach(function(n){
     pick.appendChild(b);});
   tr.appendChild(pick); body.appendChild(tr);});
 document.getElementById('save').onclick=function(){
-  const out={video_id:DATA.video_id,corrections:Object.values(picks).sort(function(a,b){return a.note_index-b.note_index;})};
+  const list=Object.values(picks).sort(function(a,b){return a.note_index-b.note_index;});
+  const out={video_id:DATA.video_id,corrections:list};
   const blob=new Blob([JSON.stringify(out,null,1)],{type:'application/json'});
   const a=el('a',{href:URL.createObjectURL(blob),download:DATA.video_id+'-corrections.json'});
   document.body.appendChild(a);a.click();a.remove();};

@@ -4,8 +4,9 @@ A pianist opens it in MuseScore and reads the fingers: a grand staff, the right
 hand's notes on the treble staff and the left hand's on the bass (notes of no
 known hand go by pitch, middle C up to treble, and get no mark). Onsets are
 quantised to a sixteenth grid at one tempo (estimated or given); notes struck
-together form a chord (a pitch struck twice in one step moves to the next), and a chord lasts until the same staff's next onset at
-most, so every staff is one voice that any reader lays out.
+together form a chord (a pitch struck twice in one step moves to the next step),
+and a chord lasts until the same staff's next onset at most, so every staff is
+one voice that any reader lays out.
 """
 
 from __future__ import annotations

@@ -377,9 +377,8 @@ def _poly(img: np.ndarray, pts: np.ndarray, colour: tuple[int, int, int]) -> Non
 def _palm_outline(s: Skeleton, grow: float) -> np.ndarray:
     """Palm polygon: wrist, little-finger edge, the webs between the fingers, thumb web.
 
-    Seen from the back, the skin between the fingers reaches about half way
-    up the first phalanx, so the fingers part well above the knuckles (which
-    is where MediaPipe expects them to part).
+    Seen from the back, the skin between the fingers reaches part way up the
+    first phalanx (``WEB``), so the palm's top edge runs above the knuckles.
     """
     j, r = s.joints, s.radii
     wrist = j[WRIST]
@@ -445,8 +444,8 @@ def draw_hand(img: np.ndarray, s: Skeleton, skin: Skin, press: np.ndarray | None
         _capsule(img, j[a], j[b], r[a] + ow, r[b] + ow, outline)
     for a, b in chain_thumb:
         _capsule(img, j[a], j[b], r[a], r[b], body)
-    # palm and fingers: outlines first, then the palm body hides the finger
-    # outlines inside the webs, then the finger bodies
+    # palm, then the fingers' outlines over it down to the knuckles (hiding them
+    # under the palm lowers MediaPipe's presence score by ~0.15), then their bodies
     _poly(img, _palm_outline(s, ow), outline)
     _poly(img, _palm_outline(s, 0.0), body)
     for a, b in chain_fingers:
