@@ -58,10 +58,26 @@ def commit(root: Path, rows: list[dict], tables: list, metadata: dict, n_videos:
     return ds.commit_build(root, rows, tables, metadata)
 
 
-def extract_key(files: dict[str, Path], entry: CatalogEntry, params: AssignParams) -> str:
-    """What a video's rows depend on; unchanged key = unchanged rows."""
-    return fingerprint(files.get("video"), files.get("midi"), files.get("audio"), entry.offset, params,
-                       model_sha256s(), code_version())
+def extract_key(files: dict[str, Path], entry: CatalogEntry, params: AssignParams,
+                corrections: Path | None) -> str:
+    """What a video's rows depend on (inputs, reviewers' corrections, parameters, models, code)."""
+    return fingerprint(files.get("video"), files.get("midi"), files.get("audio"), corrections, entry.offset,
+                       params, model_sha256s(), code_version())
+
+
+def corrections_file(video_id: str) -> Path | None:
+    """A reviewer's corrections for the video (``apfd review`` page), merged as status 'human'."""
+    path = settings().corrections_dir / f"{video_id}.json"
+    return path if path.is_file() else None
+
+
+def video_notes(out_dir: Path, corrections: Path | None):
+    table = read_notes(out_dir / "notes.parquet")
+    if corrections is None:
+        return table
+    from apfd.review import apply_corrections, load_corrections
+
+    return apply_corrections(table, load_corrections(corrections))
 
 
 def _reason(exc: BaseException) -> str:
@@ -104,14 +120,15 @@ def build_dataset(catalog: Path | None = None, dataset: Path | None = None, work
         key = None
         try:
             files = fetch_inputs(entry, work_dir / "downloads")
-            key = extract_key(files, entry, params)
+            fixes = corrections_file(entry.video_id)
+            key = extract_key(files, entry, params, fixes)
             if held.get(entry.video_id) == (key, "ok"):
                 log.info("%s: unchanged since the last commit, not recomputed", entry.video_id)
                 rows.append({"video_id": entry.video_id, "extract_key": key, "status": "ok"})  # kept as is
                 continue
             extract(video=files["video"], midi=files["midi"], out_dir=out_dir, video_id=entry.video_id,
                     audio=files.get("audio"), offset=entry.offset, mode=mode)
-            tables.append(read_notes(out_dir / "notes.parquet"))
+            tables.append(video_notes(out_dir, fixes))
             meta = read_video_meta(out_dir / "video.json")
             rows.append(ds.video_row(meta, video_id=entry.video_id, extract_key=key,
                                      video_sha256=_sha(files.get("video")), midi_sha256=_sha(files.get("midi")),

@@ -48,6 +48,20 @@ def test_build_commits_once_then_a_rebuild_is_all_cache_hits(prefect_harness, ca
     assert len(calls) == 1, "the hands stage ran again instead of hitting the cache"
     assert pl.read_delta(str(root / "notes"), version=0).height == first["n_notes"]
 
+    # a reviewer's correction is merged as a gold label in a new version, without re-extracting
+    import json
+
+    note = notes.sort("note_index").row(0, named=True)
+    fixes = tmp_path / "corrections"
+    fixes.mkdir()
+    (fixes / "synth-7.json").write_text(json.dumps({"video_id": "synth-7", "corrections": [
+        {"note_index": 0, "pitch": note["pitch"], "onset_s": note["onset_s"], "hand": "L", "finger": 5}]}))
+    monkeypatch.setenv("APFD_CORRECTIONS", str(fixes))
+    third = build_dataset(catalog=catalog, dataset=root, work=work)
+    assert third["committed"] and third["version"] == 1 and len(calls) == 1
+    fixed = pl.read_delta(str(root / "notes")).filter(pl.col("note_index") == 0).row(0, named=True)
+    assert (fixed["status"], fixed["hand"], fixed["finger"], fixed["pig_finger"]) == ("human", "L", 5, -5)
+
 
 @pytest.mark.slow
 def test_extract_flow_writes_contract_files_and_hits_the_cache_on_rerun(prefect_harness, sample_dir, tmp_path,

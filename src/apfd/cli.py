@@ -67,7 +67,9 @@ def extract(video: Annotated[Path, typer.Argument(help="performance video (top-d
             audio: Annotated[Optional[Path], typer.Option(help="audio aligned with the video")] = None,
             offset: Annotated[Optional[float], typer.Option(help="known MIDI-to-video offset in seconds")] = None,
             video_id: Annotated[Optional[str], typer.Option("--video-id", help="id (default: file name)")] = None,
-            mode: Annotated[str, typer.Option(help="finger assignment: improved or paper")] = "improved") -> None:
+            mode: Annotated[str, typer.Option(help="finger assignment: improved or paper")] = "improved",
+            overlay: Annotated[Optional[Path], typer.Option(help="also write an overlay video (mp4) here")] = None,
+            ) -> None:
     """Assign a finger distribution to every note of one video."""
     from apfd.assign import AssignParams
     from apfd.extract import extract_video
@@ -85,6 +87,10 @@ def extract(video: Annotated[Path, typer.Argument(help="performance video (top-d
 
         meta = extract_video(video, midi, out_dir, audio=audio, offset=offset, video_id=video_id,
                              params=AssignParams(mode=mode), progress=progress)
+        if overlay is not None:
+            from apfd.overlay import render_overlay
+
+            render_overlay(video, out_dir, overlay, progress=lambda done, total: progress("overlay", done, total))
     out.print(f"{meta.video_id}: {meta.n_notes} notes, offset {meta.midi_to_video_offset_s:+.3f} s "
               f"({meta.alignment_method}), mean log confidence {meta.mean_log_confidence:.3f} -> {out_dir}")
 

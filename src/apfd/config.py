@@ -22,6 +22,7 @@ class Settings(BaseSettings):
     prefect_home: Path | None = None  # default: HOME/.prefect
     catalog: Path | None = None  # default: HOME/catalog.yaml
     inbox: Path | None = None  # drop NAME.mp4 + NAME.mid here; default: HOME/data/inbox
+    corrections: Path | None = None  # reviewers' VIDEO_ID.json files; default: HOME/data/corrections
     allowed_roots: list[Path] = []  # folders catalog paths may point into, besides the catalog's own (JSON list)
     keyboard_frames: int = 24  # frames combined to find the keyboard
     max_duration_s: float = 4 * 3600.0  # longer videos are refused with a clear error
@@ -48,6 +49,10 @@ class Settings(BaseSettings):
     @property
     def inbox_dir(self) -> Path:
         return self.inbox or self.home / "data" / "inbox"
+
+    @property
+    def corrections_dir(self) -> Path:
+        return self.corrections or self.home / "data" / "corrections"
 
     @property
     def prefect_dir(self) -> Path:

@@ -2,8 +2,10 @@
 
 Hands in a top-down piano video are small (a 1920-px frame letterboxed to the
 palm model's 192 px leaves ~25 px per hand), so the palm model also runs on
-overlapping square tiles: over the keyboard band when the keyboard is known,
-else over the lower two thirds of the frame, where the hands play.
+overlapping square tiles sized to ~2.5-3 hands: over the keyboard band when
+the keyboard is known and over the lower two thirds of the frame (see
+:class:`TilePlan`). Each palm region is landmarked, re-centred on its own
+landmarks, and the hands are labelled by chirality and the paper's rule.
 """
 
 from __future__ import annotations
@@ -67,9 +69,10 @@ def grid_tiles(x_lo: float, x_hi: float, y_lo: float, y_hi: float, side: float,
             for x in _spread(x_lo, x_hi, side, overlap)]
 
 
-#: Tile sides as fractions of the frame height (no keyboard): a tile works best
-#: at 2.5-3 hand sizes, and hands span 0.15-0.3 of the height in these videos.
-FRAME_TILE_SIDES = (2 / 3, 1 / 2)
+#: Tile sides as fractions of the frame height (no keyboard): the palm model
+#: works best when the tile is 2.5-3 hand sizes, and hands span 0.17-0.3 of
+#: the height in piano-hands' 1080p frames.
+FRAME_TILE_SIDES = (0.8, 2 / 3, 1 / 2)
 #: Tile sides in white-key widths when the keyboard is known: a hand spans
 #: 6-8.5 white keys in piano-hands (median 7.4), so these are 2.3-3.8 hands.
 KEYBOARD_TILE_SIDES = (17.0, 22.0, 28.0)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from apfd.errors import InputError
+from apfd.errors import ApfdError, InputError
 from apfd.hands.palm import iou_matrix
 
 IMAGE_EXTS = (".jpg", ".jpeg", ".png", ".bmp")
@@ -123,12 +123,33 @@ def score_images(items: Iterable[tuple[list[Box], list[Box]]], min_iou: float = 
 Predictor = Callable[[Path], list[Box]]
 
 
-def evaluate_folder(folder: Path, predict: Predictor | None = None, min_iou: float = 0.5) -> dict:
-    """Run a predictor (default: :class:`HandDetector` without keyboard) over a VOC folder."""
+def evaluate_folder(folder: Path, predict: Predictor | None = None, min_iou: float = 0.5,
+                    use_keyboard: bool = True) -> dict:
+    """Run a predictor over a VOC folder; returns the metrics of :func:`score_images`.
+
+    The default predictor is a :class:`HandDetector`, given each image's
+    keyboard (found by :mod:`apfd.keyboard`) when ``use_keyboard`` and one is found.
+    """
     if predict is None:
-        predict = detector_predictor()
+        predict = detector_predictor(keyboard_for=keyboard_finder() if use_keyboard else None)
     pairs = list_annotated(Path(folder))
     return score_images(((predict(img), parse_voc(x) if x else []) for img, x in pairs), min_iou)
+
+
+def keyboard_finder() -> Callable[[np.ndarray], object] | None:
+    """Still-image keyboard detection, or None where :mod:`apfd.keyboard` is not available."""
+    try:
+        from apfd.keyboard import detect_keyboard
+    except ImportError:
+        return None
+
+    def find(image: np.ndarray) -> object:
+        try:
+            return detect_keyboard([image])
+        except (ApfdError, ValueError):  # no keyboard, or an implausible one
+            return None
+
+    return find
 
 
 def detector_predictor(detector: object | None = None,
