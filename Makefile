@@ -10,7 +10,7 @@ export PREFECT_SERVER_ANALYTICS_ENABLED := false
 export PREFECT_LOCAL_STORAGE_PATH ?= $(CURDIR)/.apfd-cache/results
 export PREFECT_RESULTS_PERSIST_BY_DEFAULT := true
 
-.PHONY: run test install models models-check eval-synthetic server worker deploy clean
+.PHONY: run test install models models-check eval-synthetic bench bench-mediapipe-env server worker deploy clean
 
 $(STAMP): pyproject.toml requirements.lock
 	$(PYTHON) -m venv $(VENV)
@@ -55,3 +55,13 @@ worker: $(STAMP)
 deploy: $(STAMP)
 	PREFECT_API_URL=$(SERVER_API) $(BIN)/prefect work-pool create apfd-process --type process --overwrite
 	PREFECT_API_URL=$(SERVER_API) APFD_REPO=$(CURDIR) $(BIN)/prefect --no-prompt deploy --prefect-file deploy/prefect.yaml --all
+
+# Speed and memory: per-stage times, frames/s, real-time factor, peak RSS, decode-only and
+# MediaPipe Hands frames/s on the same files; dataset commit and query times.
+bench: $(STAMP)
+	$(BIN)/python bench/run.py
+
+# Optional: MediaPipe 0.10.14 in its own venv (it pins numpy < 2), for the comparison in `make bench`.
+bench-mediapipe-env:
+	$(PYTHON) -m venv .venv-mediapipe
+	.venv-mediapipe/bin/pip install -q "mediapipe==0.10.14" "numpy<2"

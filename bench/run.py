@@ -1,0 +1,156 @@
+"""`make bench`: where the time of `apfd extract` goes, measured as ratios in one run.
+
+For each video (the real Bach video when ../shared is present, and synthetic renders of
+1x, 2x and 4x length) it runs `apfd extract` with no offset hint in a fresh process and
+reports wall time per stage (from video.json), frames/s, the real-time factor and peak
+RSS; in the same run it measures decode-only frames/s on the same file and, when the
+optional MediaPipe 0.10.14 environment exists (`make bench-mediapipe-env`), MediaPipe
+Hands' frames/s on the same frames. Then it times a 1,000-video dataset commit and a
+polars query over it. Writes bench/out/report.json.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "bench" / "out"
+MP_PYTHON = ROOT / ".venv-mediapipe" / "bin" / "python"
+SHARED = Path(os.environ.get("APFD_SHARED_DATA", ROOT.parent / "shared" / "data"))
+
+
+def decode_fps(video: Path) -> tuple[float, int]:
+    cap = cv2.VideoCapture(str(video))
+    n, t0 = 0, time.perf_counter()
+    while cap.grab():
+        cap.retrieve()
+        n += 1
+    cap.release()
+    return n / (time.perf_counter() - t0), n
+
+
+def run_extract(video: Path, midi: Path, out: Path) -> dict:
+    """`apfd extract` in a child process: wall time, peak RSS (wait4), and its video.json."""
+    cmd = [str(ROOT / ".venv" / "bin" / "apfd"), "extract", str(video), "--midi", str(midi), "--out", str(out)]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise RuntimeError(f"extract failed on {video}: {proc.stderr.read().decode()[-500:]}")
+    meta = json.loads((out / "video.json").read_text())
+    return {"wall_s": wall, "peak_rss_mb": usage.ru_maxrss / 1024, "video_json": meta}
+
+
+def mediapipe_fps(video: Path, max_frames: int) -> float | None:
+    if not MP_PYTHON.exists():
+        return None
+    script = ROOT / "bench" / "mediapipe_hands.py"
+    r = subprocess.run([str(MP_PYTHON), str(script), str(video), str(max_frames)], capture_output=True, text=True)
+    if r.returncode != 0:
+        print(f"  mediapipe failed: {r.stderr[-300:]}")
+        return None
+    return float(json.loads(r.stdout.strip().splitlines()[-1])["fps"])
+
+
+def synthetic(seconds: float, seed: int) -> tuple[Path, Path]:
+    d = ROOT / "data" / "bench" / f"synth-{int(seconds)}s"
+    if not (d / "meta.json").is_file():
+        subprocess.run([str(ROOT / ".venv" / "bin" / "apfd"), "sample", "--out", str(d), "--seed", str(seed),
+                        "--seconds", str(seconds)], check=True, stdout=subprocess.DEVNULL)
+    return d / "video.mp4", d / "midi.mid"
+
+
+def bench_video(name: str, video: Path, midi: Path, mp_frames: int) -> dict:
+    print(f"- {name}")
+    dec_fps, n = decode_fps(video)
+    with tempfile.TemporaryDirectory() as tmp:
+        r = run_extract(video, midi, Path(tmp))
+    meta = r.pop("video_json")
+    duration = meta["n_frames"] / meta["fps"]
+    row = {"video": name, "frames": meta["n_frames"], "duration_s": round(duration, 2),
+           "wall_s": round(r["wall_s"], 2), "fps": round(meta["n_frames"] / r["wall_s"], 1),
+           "realtime_factor": round(duration / r["wall_s"], 2), "peak_rss_mb": round(r["peak_rss_mb"]),
+           "decode_fps": round(dec_fps, 1), "stages_s": meta["timings_s"],
+           "offset_s": meta["midi_to_video_offset_s"], "alignment": meta["alignment_method"]}
+    mp = mediapipe_fps(video, mp_frames) if mp_frames else None
+    row["mediapipe_hands_fps"] = round(mp, 1) if mp else None
+    row["speedup_vs_mediapipe"] = round(row["fps"] / mp, 2) if mp else None
+    row["pipeline_vs_decode"] = round(row["fps"] / dec_fps, 3)
+    print("  " + json.dumps(row))
+    return row
+
+
+def bench_dataset(n_videos: int = 1000, notes_per_video: int = 2000) -> dict:
+    import polars as pl
+    import pyarrow as pa
+
+    from apfd import dataset as ds
+    from apfd.contract import NOTES_SCHEMA
+
+    rng = np.random.default_rng(0)
+    tables, rows = [], []
+    for v in range(n_videos):
+        vid = f"v{v:04d}"
+        probs = rng.dirichlet(np.ones(10), notes_per_video).astype(np.float32)
+        best = probs.argmax(1)
+        hand = np.where(best < 5, "L", "R")
+        finger = (best % 5 + 1).astype(np.int8)
+        tables.append(pa.Table.from_pydict({
+            "video_id": [vid] * notes_per_video, "note_index": np.arange(notes_per_video, dtype=np.int32),
+            "pitch": rng.integers(21, 109, notes_per_video).astype(np.int16),
+            "onset_s": np.sort(rng.uniform(0, 300, notes_per_video)), "offset_s": rng.uniform(0, 300, notes_per_video),
+            "video_time_s": rng.uniform(0, 300, notes_per_video), "velocity": np.full(notes_per_video, 64, np.int16),
+            "hand": hand, "finger": finger, "pig_finger": np.where(hand == "R", finger, -finger).astype(np.int8),
+            "confidence": probs.max(1), "probs": pa.FixedSizeListArray.from_arrays(probs.reshape(-1), 10),
+            "n_frames": np.full(notes_per_video, 4, np.int16), "status": ["ok"] * notes_per_video,
+        }, schema=NOTES_SCHEMA))
+        r = ds.video_row(None, video_id=vid, extract_key=f"k{v}", video_sha256=None, midi_sha256=None)
+        r.update(status="ok", reason=None)
+        rows.append(r)
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp) / "apfd"
+        t0 = time.perf_counter()
+        ds.commit_build(root, rows, tables, {"bench": True})
+        commit_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        counts = (pl.scan_delta(str(root / "notes")).filter(pl.col("status") == "ok")
+                  .group_by("hand", "finger").len().collect())
+        query_s = time.perf_counter() - t0
+    out = {"videos": n_videos, "notes": n_videos * notes_per_video, "commit_s": round(commit_s, 2),
+           "query_s": round(query_s, 3), "groups": counts.height}
+    print("- dataset " + json.dumps(out))
+    return out
+
+
+def main() -> None:
+    OUT.mkdir(parents=True, exist_ok=True)
+    report: dict = {"machine": {"cpus": os.cpu_count()}, "videos": []}
+    if MP_PYTHON.exists():
+        print("MediaPipe Hands comparison: on (.venv-mediapipe)")
+    else:
+        print("MediaPipe Hands comparison: skipped (run `make bench-mediapipe-env` to create .venv-mediapipe)")
+    bach = SHARED / "pianoray-bach"
+    if (bach / "video.mp4").is_file():
+        report["videos"].append(bench_video("pianoray-bach", bach / "video.mp4", bach / "midi.mid", 10**6))
+    else:
+        print(f"Bach video not found under {SHARED}: skipped")
+    for mult in (1, 2, 4):
+        video, midi = synthetic(20.0 * mult, seed=11)
+        report["videos"].append(bench_video(f"synthetic-{mult}x", video, midi, 500 if mult == 1 else 0))
+    report["dataset"] = bench_dataset()
+    (OUT / "report.json").write_text(json.dumps(report, indent=2))
+    print(f"wrote {OUT / 'report.json'}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
