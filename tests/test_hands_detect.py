@@ -51,8 +51,9 @@ def test_chirality_sign() -> None:
 def test_tiles_cover_lower_frame_and_keyboard_band() -> None:
     tiles = frame_tiles((1080, 1920))
     assert tiles[0] == Tile(0.0, -420.0, 1920.0)  # letterboxed whole frame
-    for t in tiles[1:]:
-        assert t.y0 >= 360 - 1e-6 and t.y0 + t.side <= 1080 + 1e-6
+    for t in tiles[1:]:  # centred on the lower two thirds, inside it when they fit
+        assert 360 <= t.y0 + t.side / 2 <= 1080
+        assert t.side > 720 or (t.y0 >= 360 - 1e-6 and t.y0 + t.side <= 1080 + 1e-6)
         assert t.x0 >= -1e-6 and t.x0 + t.side <= 1920 + 1e-6
     xs = np.linspace(0, 1919, 50)
     assert all(any(t.x0 <= x <= t.x0 + t.side for t in tiles[1:]) for x in xs)

@@ -18,7 +18,7 @@ from typing import Any, Literal
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 FINGERS = ("L1", "L2", "L3", "L4", "L5", "R1", "R2", "R3", "R4", "R5")
 N_FINGERS = len(FINGERS)
@@ -101,6 +101,12 @@ class VideoMeta(BaseModel):
     timings_s: dict[str, float]
     alignment: dict[str, Any] = Field(default_factory=dict)
     hands: dict[str, Any] = Field(default_factory=dict)
+
+    @field_validator("mean_log_confidence", mode="before")
+    @classmethod
+    def _no_measured_note(cls, v: Any) -> Any:
+        # no note had a hand: the mean log confidence is -inf, which JSON writes as null
+        return float("-inf") if v is None else v
 
 
 def empty_notes() -> pa.Table:

@@ -336,20 +336,20 @@ def _fit_homography(grey: np.ndarray, row: _KeyRow) -> np.ndarray | None:
     """Homography from provisional rectified coordinates to the image, from black-key edges.
 
     Provisional rectified ``y`` puts the back edge at 0 and the black-key ends
-    at BLACK_LENGTH; the true front edge is found later.
+    at BLACK_LENGTH; the true front edge is found later. Only key centres are
+    used: seen off-axis a black key's side face widens its dark area, so widths
+    would fake perspective, while spacings between keys do not.
     """
     src, dst = [], []
     for b, k in zip(row.blobs, row.index):
         c = 7.0 * (k // 5) + _BLACK_CENTRES[k % 5]
-        ul, ur = c - 7.0 / 24.0, c + 7.0 / 24.0
-        for f in (0.25, 0.8):
+        for f in (0.2, 0.5, 0.8):
             y = b.y0 + f * b.h
             e = _edge_crossings(grey, b, y)
             if e is None:
                 continue
-            v = f * _PROVISIONAL_BLACK
-            src += [[ul, v], [ur, v]]
-            dst += [[e[0], y], [e[1], y]]
+            src.append([c, f * _PROVISIONAL_BLACK])
+            dst.append([0.5 * (e[0] + e[1]), y])
     if len(src) < 8:
         return None
     src_a = np.array(src, np.float64)

@@ -194,7 +194,11 @@ def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
                 keyboard: KeyboardGeometry | None, detector: HandDetector | None = None,
                 redetect_every: int = 50, progress: Callable[[int], None] | None = None,
                 params: TrackerParams | None = None) -> HandTrack:
-    """Landmarks of the left and right hand in every frame of a video."""
+    """Landmarks of the left and right hand in every frame of a video.
+
+    ``frames`` may skip indices (those stay unseen); ``params``, when given,
+    overrides ``redetect_every``. ``progress`` gets the number of frames done.
+    """
     params = params or TrackerParams(redetect_every=redetect_every)
     det = detector if detector is not None else HandDetector()
     out = HandTrack.empty(n_frames)
