@@ -144,7 +144,8 @@ def test_midi_pretty_midi_round_trip(notes, bpm, resolution):
     assert back is not None
     assert len(back) <= len(notes)
     starts = sorted(s for _, s, _, _ in notes)
-    assert back.onset[0] == pytest.approx(starts[0], abs=2 * tick)
+    # to a tick, plus the tempo rounded to whole microseconds per beat
+    assert back.onset[0] == pytest.approx(starts[0], abs=2 * tick + 1e-5 * starts[0])
 
 
 # ------------------------------------------------------------------ catalog
