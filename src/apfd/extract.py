@@ -128,8 +128,6 @@ def write_outputs(out_dir: Path, table: pa.Table, meta: VideoMeta, track=None) -
     """Write ``hands.npz`` (the per-frame landmarks, for overlays and review), ``notes.parquet``
     and last ``video.json``, each atomically: a reader never sees a half-written file, and a
     ``video.json`` always comes with the notes it describes."""
-    import io
-
     import pyarrow.parquet as pq
 
     out_dir = Path(out_dir)
@@ -139,9 +137,7 @@ def write_outputs(out_dir: Path, table: pa.Table, meta: VideoMeta, track=None) -
     notes_bytes = sink.getvalue().to_pybytes()
     meta_bytes = (meta.model_dump_json(indent=2) + "\n").encode()
     if track is not None:
-        buf = io.BytesIO()
-        np.savez_compressed(buf, landmarks=track.landmarks, scores=track.scores, frame_seen=track.frame_seen)
-        atomic_write_bytes(out_dir / "hands.npz", buf.getvalue())
+        atomic_write_bytes(out_dir / "hands.npz", track.to_bytes())
     atomic_write_bytes(out_dir / "notes.parquet", notes_bytes)
     atomic_write_bytes(out_dir / "video.json", meta_bytes)
 

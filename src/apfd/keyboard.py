@@ -4,11 +4,14 @@ The keyboard is found from its most distinctive structure, the row of black
 keys: narrow dark blobs of equal size whose tops (back edge) and bottoms lie on
 two lines and whose spacing follows the 2+3 pattern of an octave. Matching the
 blobs to that pattern gives each black key's rectified position, from which a
-homography is fitted (so perspective and rotation are handled, and keys are
-placed from the image rather than by interpolating between corners). The back
-and front edges are then refined on the rectified image, the white keys are
-followed outwards to the ends of the keyboard (or the frame edge), and the
-octave is chosen from the instrument size or the piece's pitch range.
+first homography is fitted (so perspective and rotation are handled, and keys
+are placed from the image rather than by interpolating between corners). It is
+refitted on the gaps between white keys, which lie on the key plane (black-key
+tops stand above it and shift with parallax), with a near-minimax fit that
+spreads lens distortion over the keyboard. The back and front edges are
+refined on the rectified image, the white keys are followed outwards to the
+ends of the keyboard (or the frame edge), and the octave is chosen from the
+instrument size or the piece's pitch range.
 """
 
 from __future__ import annotations

@@ -10,6 +10,8 @@ and nearness to where each slot was last seen, so one bad frame cannot swap them
 
 from __future__ import annotations
 
+import io
+
 import itertools
 import math
 from collections.abc import Callable, Iterable
@@ -52,9 +54,14 @@ class HandTrack:
         n = int(self.frame_seen.sum())
         return float(self.seen()[self.frame_seen].all(axis=1).sum() / n) if n else 0.0
 
+    def to_bytes(self) -> bytes:
+        """The ``.npz`` content (``hands.npz`` of an extraction), for atomic writers."""
+        buf = io.BytesIO()
+        np.savez_compressed(buf, landmarks=self.landmarks, scores=self.scores, frame_seen=self.frame_seen)
+        return buf.getvalue()
+
     def save(self, path: Path) -> None:
-        np.savez_compressed(Path(path), landmarks=self.landmarks, scores=self.scores,
-                            frame_seen=self.frame_seen)
+        Path(path).write_bytes(self.to_bytes())
 
     @classmethod
     def load(cls, path: Path) -> "HandTrack":
