@@ -25,17 +25,41 @@ def test_synthetic_sample_hand_and_finger_accuracy(sample_dir, tmp_path):
     assert np.abs(np.array(meta.keyboard.corners) - corners).max() <= 0.01 * width
 
 
+@pytest.fixture(scope="module")
+def bach_run(shared_data, tmp_path_factory):
+    """`apfd extract` on the real Bach video with the known offset, once for the module."""
+    bach = shared_data / "pianoray-bach"
+    out = tmp_path_factory.mktemp("bach")
+    meta = extract_video(bach / "video.mp4", bach / "midi.mid", out, offset=-6.089, video_id="pianoray-bach")
+    return bach, out, meta
+
+
 @pytest.mark.slow
 @pytest.mark.shared
-def test_bach_with_known_offset_writes_contract_valid_files(shared_data, tmp_path):
-    bach = shared_data / "pianoray-bach"
-    meta = extract_video(bach / "video.mp4", bach / "midi.mid", tmp_path, offset=-6.089, video_id="pianoray-bach")
-    table = read_notes(tmp_path / "notes.parquet")
+def test_bach_with_known_offset_writes_contract_valid_files(bach_run):
+    bach, out, meta = bach_run
+    table = read_notes(out / "notes.parquet")
     assert table.num_rows == meta.n_notes == 545
-    assert read_video_meta(tmp_path / "video.json").alignment_method == "given"
-    df = pl.from_arrow(table)
-    assert (df["status"] == "ok").mean() > 0.8
-    truth = load_fingering(bach / "fingering.jsonl")
-    result = evaluate(pl.from_arrow(table).select("pitch", "onset_s", "hand", "finger", "confidence"), truth)
+    assert read_video_meta(out / "video.json").alignment_method == "given"
+    assert (pl.from_arrow(table)["status"] == "ok").mean() > 0.8
+    result = evaluate(load_fingering(out / "notes.parquet"), load_fingering(bach / "fingering.jsonl"))
     print("bach", json.dumps(result))
-    assert result["hand_accuracy"] > 0.8
+    assert result["table"][0]["f1"] >= 0.95  # the paper reports 0.97 on its own videos
+
+
+@pytest.mark.slow
+@pytest.mark.shared
+def test_bach_offset_is_found_from_the_video_alone(bach_run):
+    """The same fingertips, no hint: the video-only search lands within 40 ms of the hand-set offset."""
+    from apfd import align
+    from apfd.assign import AssignParams, FingerAssigner
+    from apfd.hands.track import HandTrack
+    from apfd.keys import KeyboardGeometry
+    from apfd.midi import read_midi
+
+    bach, out, meta = bach_run
+    track = HandTrack.load(out / "hands.npz")
+    keyboard = KeyboardGeometry.from_json(meta.keyboard.model_dump())
+    assigner = FingerAssigner(track.landmarks, keyboard, meta.fps, AssignParams())
+    found = align.search_offset(assigner, read_midi(bach / "midi.mid"), meta.n_frames / meta.fps)
+    assert abs(found.offset - (-6.089)) <= 0.040, found.offset

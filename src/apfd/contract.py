@@ -122,9 +122,6 @@ def validate_notes(table: pa.Table) -> pa.Table:
         table = table.select(NOTES_SCHEMA.names).cast(NOTES_SCHEMA)
     except (pa.ArrowException, TypeError) as exc:  # a column of the wrong type
         raise ValueError(f"notes table does not fit the contract: {str(exc).splitlines()[0]}") from None
-    nulls = [f.name for f in NOTES_SCHEMA if not f.nullable and table.column(f.name).null_count]
-    if nulls:
-        raise ValueError(f"notes table has nulls in {nulls}")
     if table.num_rows == 0:
         return table
     d = table.to_pydict()

@@ -46,8 +46,8 @@ def load_fingering(path: Path) -> pl.DataFrame:
 
 def match(pred: pl.DataFrame, truth: pl.DataFrame, tolerance: float = ONSET_TOLERANCE_S) -> pl.DataFrame:
     """Each truth note with the prediction of the same pitch nearest in onset (within tolerance)."""
-    p = pred.with_row_index("pred_row").sort("onset_s")
-    t = truth.with_row_index("truth_row").sort("onset_s")
+    p = pred.with_row_index("pred_row").with_columns(pl.col("pitch").cast(pl.Int32)).sort("onset_s")
+    t = truth.with_row_index("truth_row").with_columns(pl.col("pitch").cast(pl.Int32)).sort("onset_s")
     joined = t.join_asof(p, on="onset_s", by="pitch", strategy="nearest", tolerance=tolerance, suffix="_pred",
                          coalesce=True, check_sortedness=False)
     return joined.sort("truth_row")
