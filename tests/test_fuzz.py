@@ -19,7 +19,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from apfd.catalog import CatalogEntry, load_catalog
@@ -300,8 +300,18 @@ def random_tables(draw):
     return pa.table(cols) if cols else pa.table({"x": pa.array([], pa.int8())})
 
 
+def _wrong_type(name: str, column: pa.Array) -> pa.Table:
+    t = NOTES_SCHEMA.empty_table()
+    return t.set_column(t.schema.get_field_index(name), name, pa.chunked_array([column]))
+
+
 @FUZZ
 @given(random_tables())
+# found by the long run: a column of a type the contract cannot cast to raised
+# ArrowNotImplementedError / ArrowTypeError instead of ValueError
+@example(_wrong_type("video_id", pa.array([], pa.list_(pa.null()))))
+@example(_wrong_type("probs", pa.array([], pa.bool_())))
+@example(_wrong_type("note_index", pa.array([], pa.struct([("a", pa.int8())]))))
 def test_contract_only_value_error_escapes(table):
     try:
         checked = validate_notes(table)

@@ -30,12 +30,24 @@ LOG_FLOOR = -12.0  # log-likelihood floor for the offset search (a fingertip ~5 
 
 @dataclass(frozen=True)
 class AssignParams:
+    """Assignment settings. ``mode`` picks the defaults of the three improvements, which can
+    also be switched one by one (each is measured on its own by scripts/assignment_variants.py)."""
+
     mode: Literal["paper", "improved"] = "improved"
+    rectified: bool | None = None  # x in rectified keyboard units (homography) instead of image x
+    per_key_sigma: bool | None = None  # sigma = this key's width (black keys 7/12) instead of a white key's
+    depth_cue: bool | None = None  # a fingertip in front of / behind the key cannot press it
     half_life_frames: float = 2.0  # weight of the k-th frame of a press: 0.5 ** (k / half_life)
     window_frames: int = 6  # frames of the press considered, from the onset frame on
     stop_at_note_off: bool = True
     sigma_scale: float = 1.0  # sigma = sigma_scale * key width
-    depth_sigma: float = 0.15  # improved mode: fall-off (key lengths) outside a key's depth range
+    depth_sigma: float = 0.15  # fall-off (key lengths) outside a key's depth range
+
+    def __post_init__(self) -> None:
+        improved = self.mode == "improved"
+        for name in ("rectified", "per_key_sigma", "depth_cue"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, improved)
 
 
 def fingertips(landmarks: np.ndarray) -> np.ndarray:
@@ -62,13 +74,13 @@ def key_targets(pitches: np.ndarray, keyboard: KeyboardGeometry, params: AssignP
     on = (idx >= 0) & (idx < layout.n_keys)
     safe = np.clip(idx, 0, layout.n_keys - 1)
     cx = np.where(on, key_cx[safe], np.nan)
-    width = np.where(on, key_w[safe], 1.0)
+    width = np.where(on & params.per_key_sigma, key_w[safe], 1.0)
     black = np.array([is_black(int(p)) for p in key_pitch], dtype=bool)[safe]
     y_hi = np.where(black, BLACK_LENGTH, 1.0)
     y_lo = np.zeros(len(idx))
-    if params.mode == "improved":
+    if params.rectified:
         return KeyTargets(cx, params.sigma_scale * width, y_lo, y_hi, on)
-    # Paper mode: image x of the key centre, sigma = the key's width in pixels.
+    # image x of the key centre; sigma = the width in pixels there (the paper's measure)
     y_mid = np.where(black, 0.5 * BLACK_LENGTH, 0.5 * (1.0 + BLACK_LENGTH))
     x0 = keyboard.to_image(np.stack([cx - 0.5 * width, y_mid], axis=1))
     x1 = keyboard.to_image(np.stack([cx + 0.5 * width, y_mid], axis=1))
@@ -89,7 +101,7 @@ class FingerAssigner:
         self.n_frames = len(tips)
         rect = keyboard.to_rectified(tips)
         self.tip_y = rect[..., 1]
-        self.tip_x = rect[..., 0] if params.mode == "improved" else tips[..., 0]
+        self.tip_x = rect[..., 0] if params.rectified else tips[..., 0]
 
     # -- frames of each press -------------------------------------------------
     def press_frames(self, notes: Notes, offset: float) -> tuple[np.ndarray, np.ndarray]:
@@ -109,7 +121,7 @@ class FingerAssigner:
         mu = targets.centre[:, None, None]
         sd = targets.sigma[:, None, None]
         ll = -0.5 * ((x - mu) / sd) ** 2
-        if self.params.mode == "improved":
+        if self.params.depth_cue:
             y = self.tip_y[frames]
             below = np.clip(targets.y_lo[:, None, None] - y, 0, None)
             beyond = np.clip(y - targets.y_hi[:, None, None], 0, None)

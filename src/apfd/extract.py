@@ -6,6 +6,7 @@ tasks in ``tasks/`` can wrap, cache and retry them one by one.
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import time
 from collections.abc import Callable
@@ -161,8 +162,7 @@ def build_meta(video_id: str, info: VideoInfo, notes: Notes, keyboard: KeyboardG
         models=models,
         timings_s={k: round(v, 3) for k, v in timings.items()},
         hands=hands_summary(landmarks),
-        assignment={"mode": params.mode, "half_life_frames": params.half_life_frames,
-                    "window_frames": params.window_frames},
+        assignment=dataclasses.asdict(params),
     )
 
 

@@ -1,0 +1,82 @@
+"""Accuracy of each finger-assignment variant on a fixed synthetic suite (issue 5's table).
+
+Renders (once, into data/variants/) performances with hard conditions, runs keyboard and
+hand tracking once per video, then scores every variant on the same fingertips with the
+true offset, so the table isolates the assignment. Prints a Markdown table and writes
+data/variants/report.json.
+
+    .venv/bin/python scripts/assignment_variants.py [SECONDS]
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import polars as pl
+
+from apfd import extract as stages
+from apfd.assign import AssignParams
+from apfd.evaluate import evaluate, load_fingering
+from apfd.hands.track import HandTrack
+from apfd.synth.render import RenderOptions
+from apfd.synth.sample import render_sample
+
+ROOT = Path(__file__).resolve().parents[1]
+SUITE = {  # name: (seed, options)
+    "plain": (31, {}),
+    "perspective": (32, {"perspective": 0.8}),
+    "dim light": (33, {"brightness": 0.4, "gamma": 0.8}),
+    "coloured light": (34, {"colour_gains": (1.3, 0.8, 0.6)}),
+    "motion blur + noise": (35, {"blur_sigma": 2.0, "noise_sigma": 6.0}),
+    "fast + dense (seed 36)": (36, {}),
+}
+PAPER = AssignParams(mode="paper")
+VARIANTS = {
+    "paper": PAPER,
+    "+ rectified x": replace(PAPER, rectified=True),
+    "+ per-key sigma": replace(PAPER, per_key_sigma=True),
+    "+ depth cue": replace(PAPER, depth_cue=True),
+    "improved (all three)": AssignParams(mode="improved"),
+    "improved, half-life 1": AssignParams(mode="improved", half_life_frames=1.0),
+    "improved, window 3": AssignParams(mode="improved", window_frames=3),
+}
+
+
+def prepared(name: str, seed: int, options: dict, seconds: float):
+    d = ROOT / "data" / "variants" / name.replace(" ", "-").replace("+", "and")
+    if not (d / "meta.json").is_file():
+        render_sample(d, seed=seed, seconds=seconds, options=RenderOptions(**options))
+    meta = json.loads((d / "meta.json").read_text())
+    info, notes = stages.read_inputs(d / "video.mp4", d / "midi.mid")
+    kb = stages.find_keyboard(info, notes)
+    track_file = d / "hands.npz"
+    if not track_file.is_file():
+        stages.track_hands(info, kb).save(track_file)
+    return d, info, notes, kb, HandTrack.load(track_file), meta["midi_to_video_offset_s"]
+
+
+def main(seconds: float = 20.0) -> None:
+    results: dict[str, dict[str, float]] = {}
+    for name, (seed, options) in SUITE.items():
+        d, info, notes, kb, track, offset = prepared(name, seed, options, seconds)
+        truth = load_fingering(d / "truth.parquet")
+        for variant, params in VARIANTS.items():
+            a = stages.assign(name, info, notes, kb, track.landmarks, offset, params)
+            r = evaluate(pl.from_arrow(a.table).select("pitch", "onset_s", "hand", "finger", "confidence"), truth)
+            results.setdefault(variant, {})[name] = r["accuracy"]
+        print(f"{name}: {len(notes)} notes", file=sys.stderr)
+    names = list(SUITE)
+    print("| variant | " + " | ".join(names) + " | mean |")
+    print("|---|" + "---|" * (len(names) + 1))
+    for variant, row in results.items():
+        vals = [row[n] for n in names]
+        print(f"| {variant} | " + " | ".join(f"{v:.3f}" for v in vals) + f" | {np.mean(vals):.3f} |")
+    (ROOT / "data" / "variants" / "report.json").write_text(json.dumps(results, indent=2))
+
+
+if __name__ == "__main__":
+    main(float(sys.argv[1]) if len(sys.argv) > 1 else 20.0)
