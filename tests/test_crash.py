@@ -196,3 +196,22 @@ def test_kill_between_the_two_table_commits_keeps_the_previous_version(tmp_path)
     assert pl.read_delta(str(root / "notes"), version=0).sort("video_id", "note_index").equals(before_notes)
     # and a further identical build commits nothing
     assert ds.commit_build(root, *commit_inputs(1), {"flow_run_id": "again"}) is None
+
+
+@pytest.mark.xfail(strict=True, reason="apfd.dataset names a build by its notes commit alone: a build killed "
+                   "between the notes and the videos commits becomes the 'latest' version (see docs/bad-inputs.md)")
+def test_half_committed_build_is_not_the_latest_version(tmp_path):
+    from apfd import dataset as ds
+
+    root = tmp_path / "apfd"
+    ds.commit_build(root, *commit_inputs(0), {"flow_run_id": "first"}, version_name="2026.12.13")
+    child = subprocess.Popen([sys.executable, "-c", CHILD, str(root), "1"], stdout=subprocess.PIPE, text=True,
+                             cwd=Path(__file__).resolve().parents[1], start_new_session=True)
+    try:
+        assert child.stdout.readline().strip() == "NOTES-COMMITTED"
+    finally:
+        _kill_group(child)
+    latest = ds.resolve_version(root, None)
+    notes, videos = ds.read_version(root, latest)
+    assert latest["name"] == "2026.12.13"
+    assert set(notes["video_id"]) == set(videos["video_id"]) == {"v1", "v2"}
