@@ -10,7 +10,7 @@ export PREFECT_SERVER_ANALYTICS_ENABLED := false
 export PREFECT_LOCAL_STORAGE_PATH ?= $(CURDIR)/.apfd-cache/results
 export PREFECT_RESULTS_PERSIST_BY_DEFAULT := true
 
-.PHONY: run test install models models-check eval-synthetic bench bench-mediapipe-env server worker deploy clean
+.PHONY: run test install models models-check eval-synthetic bench bench-mediapipe-env fuzz server worker deploy clean
 
 $(STAMP): pyproject.toml requirements.lock
 	$(PYTHON) -m venv $(VENV)
@@ -65,3 +65,7 @@ bench: $(STAMP)
 bench-mediapipe-env:
 	$(PYTHON) -m venv .venv-mediapipe
 	.venv-mediapipe/bin/pip install -q "mediapipe==0.10.14" "numpy<2"
+
+# Long property-test run of the MIDI reader, catalog parser and notes contract.
+fuzz: $(STAMP)
+	APFD_FUZZ_EXAMPLES=5000 $(BIN)/pytest -q tests/test_fuzz.py

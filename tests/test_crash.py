@@ -198,8 +198,6 @@ def test_kill_between_the_two_table_commits_keeps_the_previous_version(tmp_path)
     assert ds.commit_build(root, *commit_inputs(1), {"flow_run_id": "again"}) is None
 
 
-@pytest.mark.xfail(strict=True, reason="apfd.dataset names a build by its notes commit alone: a build killed "
-                   "between the notes and the videos commits becomes the 'latest' version (see docs/bad-inputs.md)")
 def test_half_committed_build_is_not_the_latest_version(tmp_path):
     from apfd import dataset as ds
 

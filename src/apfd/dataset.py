@@ -83,23 +83,28 @@ def current_keys(root: Path) -> dict[str, tuple[str, str]]:
     return {v: (k, s) for v, k, s in t.iter_rows()}
 
 
-def version_names(root: Path) -> list[tuple[int, str]]:
-    """(Delta version, dataset version name) of every build commit of ``notes``."""
-    dt_ = _load(notes_path(root))
+def _named_commits(path: Path) -> dict[str, int]:
+    dt_ = _load(path)
     if dt_ is None:
-        return []
-    out = []
-    for h in dt_.history():
-        name = h.get("apfd.dataset_version")
-        if name:
-            out.append((int(h["version"]), str(name)))
-    return sorted(out)
+        return {}
+    return {str(h["apfd.dataset_version"]): int(h["version"]) for h in dt_.history() if h.get("apfd.dataset_version")}
+
+
+def version_names(root: Path) -> list[tuple[int, str]]:
+    """(Delta version of ``notes``, name) of every *complete* build, oldest first.
+
+    A build is complete once its ``videos`` commit (written last) carries its name; a build
+    killed between the two commits is not a version, and the next build redoes its videos.
+    """
+    notes = _named_commits(notes_path(root))
+    videos = _named_commits(videos_path(root))
+    return sorted((notes[name], name) for name in videos if name in notes)
 
 
 def next_version_name(root: Path, today: dt.date | None = None) -> str:
     """Date-based name; a second build on the same day gets a ``.N`` suffix."""
     base = (today or dt.date.today()).strftime("%Y.%m.%d")
-    taken = {name for _, name in version_names(root)}
+    taken = set(_named_commits(notes_path(root))) | set(_named_commits(videos_path(root)))
     if base not in taken:
         return base
     n = 2
@@ -171,34 +176,31 @@ def _commit_once(root: Path, videos: list[dict], notes: list[pa.Table], metadata
 
 
 def info(root: Path) -> DatasetInfo:
+    """Location, latest complete version and its counts."""
     root = Path(root)
-    notes_dt, videos_dt = _load(notes_path(root)), _load(videos_path(root))
-    names = version_names(root)
-    n_notes = notes_dt.count() if notes_dt is not None else 0
-    n_videos = n_failed = 0
-    if videos_dt is not None:
-        status = pl.read_delta(videos_dt, columns=["status"])["status"].to_list()
-        n_videos, n_failed = len(status), status.count("failed")
-    return DatasetInfo(root, notes_dt.version() if notes_dt is not None else None,
-                       names[-1][1] if names else None, int(n_notes), n_videos, n_failed)
+    builds = versions(root)
+    if not builds:
+        return DatasetInfo(root, None, None, 0, 0, 0)
+    latest = builds[-1]
+    status = pl.read_delta(str(videos_path(root)), version=latest["videos_version"], columns=["status"])["status"]
+    return DatasetInfo(root, latest["notes_version"], latest["name"], latest["n_notes"], len(status),
+                       int((status == "failed").sum()))
 
 
 def versions(root: Path) -> list[dict]:
-    """Every named build: Delta versions of both tables, time, and counts at that version."""
+    """Every complete named build: Delta versions of both tables, time, and counts then."""
     root = Path(root)
-    notes_dt, videos_dt = _load(notes_path(root)), _load(videos_path(root))
-    if notes_dt is None or videos_dt is None:
+    notes_dt = _load(notes_path(root))
+    if notes_dt is None:
         return []
-    videos_by_name = {h.get("apfd.dataset_version"): int(h["version"]) for h in videos_dt.history()
-                      if h.get("apfd.dataset_version")}
+    videos_by_name = _named_commits(videos_path(root))
     times = {int(h["version"]): h.get("timestamp") for h in notes_dt.history()}
     out = []
     for version, name in version_names(root):
-        v_version = videos_by_name.get(name)
-        n_videos = DeltaTable(str(videos_path(root)), version=v_version).count() if v_version is not None else None
         ts = times.get(version)
-        out.append({"name": name, "notes_version": version, "videos_version": v_version,
-                    "n_notes": DeltaTable(str(notes_path(root)), version=version).count(), "n_videos": n_videos,
+        out.append({"name": name, "notes_version": version, "videos_version": videos_by_name[name],
+                    "n_notes": DeltaTable(str(notes_path(root)), version=version).count(),
+                    "n_videos": DeltaTable(str(videos_path(root)), version=videos_by_name[name]).count(),
                     "committed_at": dt.datetime.fromtimestamp(ts / 1000, dt.timezone.utc).isoformat() if ts else None})
     return out
 
