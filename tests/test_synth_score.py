@@ -68,3 +68,12 @@ def test_generate_score_seeded_and_in_range() -> None:
 def test_tiny_keyboard_terminates() -> None:
     notes = generate_score(1, 6.0, 0.3, KeyboardLayout(48, 25))
     assert all(48 <= n.pitch <= 72 for n in notes)
+
+
+def test_short_samples_still_have_notes():
+    from apfd.synth.render import RenderOptions
+    from apfd.synth.sample import make_notes
+
+    for seed in range(8):
+        notes, _ = make_notes(seed, 3.0, RenderOptions())
+        assert notes, f"seed {seed}: a 3 s sample without notes"

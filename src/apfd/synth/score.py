@@ -325,7 +325,8 @@ def generate_score(seed: int, duration_s: float, lead_in_s: float,
             misses += 1
             continue
         end = max(n.offset for n in phrase)
-        if end > duration_s:
+        if end > duration_s:  # the last phrase is cut at the end (short samples still get music)
+            notes += [n for n in phrase if n.offset <= duration_s]
             break
         notes += phrase
         t = end + float(rng.uniform(0.25, 0.7))
