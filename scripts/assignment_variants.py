@@ -59,17 +59,38 @@ def prepared(name: str, seed: int, options: dict, seconds: float):
     return d, info, notes, kb, HandTrack.load(track_file), meta["midi_to_video_offset_s"]
 
 
+def bach():
+    """The real Bach video (when ../shared is present): hand-checked fingering, hand-set offset."""
+    import os
+
+    src = Path(os.environ.get("APFD_SHARED_DATA", ROOT.parent / "shared" / "data")) / "pianoray-bach"
+    if not (src / "video.mp4").is_file():
+        return None
+    d = ROOT / "data" / "variants" / "bach"
+    d.mkdir(parents=True, exist_ok=True)
+    info, notes = stages.read_inputs(src / "video.mp4", src / "midi.mid")
+    kb = stages.find_keyboard(info, notes)
+    if not (d / "hands.npz").is_file():
+        stages.track_hands(info, kb).save(d / "hands.npz")
+    return info, notes, kb, HandTrack.load(d / "hands.npz"), -6.089, load_fingering(src / "fingering.jsonl")
+
+
 def main(seconds: float = 20.0) -> None:
     results: dict[str, dict[str, float]] = {}
+    cases = []
     for name, (seed, options) in SUITE.items():
         d, info, notes, kb, track, offset = prepared(name, seed, options, seconds)
-        truth = load_fingering(d / "truth.parquet")
+        cases.append((name, info, notes, kb, track, offset, load_fingering(d / "truth.parquet")))
+    real = bach()
+    if real is not None:
+        cases.append(("Bach (real, 193 checked)", *real))
+    for name, info, notes, kb, track, offset, truth in cases:
         for variant, params in VARIANTS.items():
             a = stages.assign(name, info, notes, kb, track.landmarks, offset, params)
             r = evaluate(pl.from_arrow(a.table).select("pitch", "onset_s", "hand", "finger", "confidence"), truth)
             results.setdefault(variant, {})[name] = r["accuracy"]
         print(f"{name}: {len(notes)} notes", file=sys.stderr)
-    names = list(SUITE)
+    names = [c[0] for c in cases]
     print("| variant | " + " | ".join(names) + " | mean |")
     print("|---|" + "---|" * (len(names) + 1))
     for variant, row in results.items():
