@@ -34,15 +34,16 @@ SUITE = {  # name: (seed, options)
     "motion blur + noise": (35, {"blur_sigma": 2.0, "noise_sigma": 6.0}),
     "fast + dense (seed 36)": (36, {}),
 }
-PAPER = AssignParams(mode="paper")
+PAPER = AssignParams(mode="paper", window_frames=6)  # the paper's window: the press's frames, decaying
 VARIANTS = {
-    "paper": PAPER,
+    "paper (window 6)": PAPER,
     "+ rectified x": replace(PAPER, rectified=True),
     "+ per-key sigma": replace(PAPER, per_key_sigma=True),
     "+ depth cue": replace(PAPER, depth_cue=True),
-    "improved (all three)": AssignParams(mode="improved"),
-    "improved, half-life 1": AssignParams(mode="improved", half_life_frames=1.0),
-    "improved, window 3": AssignParams(mode="improved", window_frames=3),
+    "all three (window 6)": AssignParams(mode="improved", window_frames=6),
+    "all three, half-life 1": AssignParams(mode="improved", window_frames=6, half_life_frames=1.0),
+    "all three, window 3 (default)": AssignParams(mode="improved"),
+    "paper, window 3": AssignParams(mode="paper"),
 }
 
 

@@ -38,7 +38,7 @@ class AssignParams:
     per_key_sigma: bool | None = None  # sigma = this key's width (black keys 7/12) instead of a white key's
     depth_cue: bool | None = None  # a fingertip in front of / behind the key cannot press it
     half_life_frames: float = 2.0  # weight of the k-th frame of a press: 0.5 ** (k / half_life)
-    window_frames: int = 6  # frames of the press considered, from the onset frame on
+    window_frames: int = 3  # frames of the press considered, from the onset frame on (docs/assignment.md)
     stop_at_note_off: bool = True
     sigma_scale: float = 1.0  # sigma = sigma_scale * key width
     depth_sigma: float = 0.15  # fall-off (key lengths) outside a key's depth range
