@@ -10,7 +10,7 @@ export PREFECT_SERVER_ANALYTICS_ENABLED := false
 export PREFECT_LOCAL_STORAGE_PATH ?= $(CURDIR)/.apfd-cache/results
 export PREFECT_RESULTS_PERSIST_BY_DEFAULT := true
 
-.PHONY: run test install models models-check eval-synthetic bench bench-mediapipe-env fuzz server worker deploy clean
+.PHONY: run test lint install models models-check eval-synthetic bench bench-mediapipe-env fuzz server worker deploy clean
 
 $(STAMP): pyproject.toml requirements.lock
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +25,9 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check --select F,E9 src flows tasks tests bench scripts models
 
 # Re-create models/*.onnx from the pinned MediaPipe wheel (needs the `export` extra).
 models: $(STAMP)

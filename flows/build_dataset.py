@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from prefect import flow, get_run_logger, task
-from prefect.artifacts import create_markdown_artifact
+from prefect.artifacts import create_markdown_artifact, create_table_artifact
 from prefect.runtime import flow_run
 
 import apfd
@@ -149,6 +149,11 @@ def build_dataset(catalog: Path | None = None, dataset: Path | None = None, work
     summary = {"location": str(info.location.resolve()), "version": info.version, "name": info.name,
                "committed": name is not None, "n_notes": info.n_notes, "n_videos": info.n_videos,
                "n_failed": info.n_failed}
+    create_table_artifact(key="apfd-build-videos", description="videos of this build", table=[
+        {"video_id": r["video_id"], "status": r["status"], "notes": r.get("n_notes"),
+         "offset_s": r.get("midi_to_video_offset_s"), "alignment": r.get("alignment_method"),
+         "mean_log_confidence": r.get("mean_log_confidence"), "reason": r.get("reason"),
+         "recomputed": "fps" in r} for r in rows])
     create_markdown_artifact(key="apfd-dataset", description="APFD dataset after this build", markdown=(
         f"# APFD dataset {info.name}\n\n| | |\n|---|---|\n| location | `{summary['location']}` |\n"
         f"| Delta version | {info.version} |\n| new commit | {'yes' if name else 'no (nothing changed)'} |\n"

@@ -8,7 +8,10 @@ from pathlib import Path
 from prefect import flow, get_run_logger
 from prefect.artifacts import create_markdown_artifact
 
+import numpy as np
+
 from apfd import extract as stages
+from apfd.charts import curve_png, data_uri
 from apfd.assign import AssignParams
 from apfd.models import model_sha256s
 from tasks import stages as t
@@ -58,6 +61,12 @@ def video_report(meta, result: stages.Assignment) -> str:
     status = df.group_by("status").len().sort("status")
     status_rows = ", ".join(f"{r['status']}: {r['len']}" for r in status.iter_rows(named=True))
     coverage = (ok["confidence"] > 0.5).sum() / max(len(df), 1)
+    curve = meta.alignment.get("curve") or []
+    chart = ""
+    if curve:
+        xs, ys = zip(*curve)
+        png = curve_png(np.array(xs), np.array(ys), "alignment score per offset (s)", meta.midi_to_video_offset_s)
+        chart = f"\n![alignment curve]({data_uri(png)})\n"
     return (
         f"# {meta.video_id}\n\n"
         f"- {meta.n_notes} notes ({status_rows}); share with confidence > 0.5: {coverage:.1%}\n"
@@ -65,5 +74,5 @@ def video_report(meta, result: stages.Assignment) -> str:
         f"- keyboard: {meta.keyboard.n_keys} keys from MIDI pitch {meta.keyboard.lowest_pitch}\n"
         f"- both hands seen in {meta.hands.get('both_seen_share', 0):.1%} of {meta.n_frames} frames\n"
         f"- mean log confidence {meta.mean_log_confidence:.3f}\n\n"
-        f"| hand | finger | notes |\n|---|---|---|\n{rows}\n"
+        f"{chart}\n| hand | finger | notes |\n|---|---|---|\n{rows}\n"
     )

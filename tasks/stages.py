@@ -39,7 +39,17 @@ def find_keyboard(video_id: str, info: VideoInfo, notes: Notes, n_frames: int = 
 
 @task(name="hands", task_run_name="hands[{video_id}]", cache_policy=_cache("hands"))
 def track_hands(video_id: str, info: VideoInfo, keyboard: KeyboardGeometry):
-    return stages.track_hands(info, keyboard)
+    """Hand tracking, with a progress artifact the UI shows while frames are processed."""
+    from prefect.artifacts import create_progress_artifact, update_progress_artifact
+
+    artifact = create_progress_artifact(0.0, description=f"hand tracking of {video_id}: share of frames done")
+    step = max(1, info.n_frames // 50)
+
+    def progress(stage: str, done: int, total: int) -> None:
+        if done % step == 0 or done == total:
+            update_progress_artifact(artifact, 100.0 * done / max(total, 1))
+
+    return stages.track_hands(info, keyboard, progress)
 
 
 @task(name="align", task_run_name="align[{video_id}]", cache_policy=_cache("align"))

@@ -1,6 +1,5 @@
 """The Prefect flows under an isolated test API: build, cache hits, failures, versions."""
 
-from pathlib import Path
 
 import polars as pl
 import pytest

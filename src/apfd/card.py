@@ -7,36 +7,18 @@ import shutil
 import tempfile
 from pathlib import Path
 
-import cv2
 import numpy as np
 import polars as pl
-import pyarrow as pa
 import pyarrow.parquet as pq
 
 from apfd import dataset as ds
+from apfd.charts import histogram_png
 from apfd.contract import FINGERS, NOTES_SCHEMA, VIDEOS_SCHEMA
 from apfd.errors import InputError
 
 
-def confidence_histogram(confidence: np.ndarray, path: Path, bins: int = 20) -> None:
-    """A small PNG bar chart of per-note confidence (drawn with OpenCV: no plotting stack)."""
-    w, h, pad = 640, 320, 40
-    img = np.full((h, w, 3), 255, np.uint8)
-    counts, edges = np.histogram(confidence[np.isfinite(confidence)], bins=bins, range=(0.0, 1.0))
-    top = max(int(counts.max()), 1) if len(counts) else 1
-    bw = (w - 2 * pad) / bins
-    for i, c in enumerate(counts):
-        x0, x1 = int(pad + i * bw + 1), int(pad + (i + 1) * bw - 1)
-        y0 = int(h - pad - (h - 2 * pad) * c / top)
-        cv2.rectangle(img, (x0, y0), (x1, h - pad), (180, 120, 40), -1)
-    cv2.line(img, (pad, h - pad), (w - pad, h - pad), (0, 0, 0), 1)
-    for v in (0.0, 0.5, 1.0):
-        x = int(pad + v * (w - 2 * pad))
-        cv2.putText(img, f"{v:g}", (x - 8, h - pad + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(img, f"notes per confidence (max {top})", (pad, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1,
-                cv2.LINE_AA)
-    if not cv2.imwrite(str(path), img):
-        raise OSError(f"could not write {path}")
+def confidence_histogram(confidence: np.ndarray, path: Path) -> None:
+    Path(path).write_bytes(histogram_png(confidence, "notes per confidence"))
 
 
 def card_markdown(build: dict, notes: pl.DataFrame, videos: pl.DataFrame) -> str:
