@@ -7,6 +7,14 @@ import pytest
 import apfd.extract
 
 
+def count_calls(monkeypatch, stage: str) -> list:
+    """Record each real run of a stage of apfd.extract (a cache hit does not run it)."""
+    calls: list = []
+    real = getattr(apfd.extract, stage)
+    monkeypatch.setattr(apfd.extract, stage, lambda *a, **k: calls.append(1) or real(*a, **k))
+    return calls
+
+
 @pytest.fixture
 def catalog(tmp_path, sample_dir, monkeypatch):
     monkeypatch.setenv("APFD_ALLOWED_ROOTS", f'["{sample_dir}"]')
@@ -25,9 +33,7 @@ def catalog(tmp_path, sample_dir, monkeypatch):
 def test_build_commits_once_then_a_rebuild_is_all_cache_hits(prefect_harness, catalog, tmp_path, monkeypatch):
     from flows.build_dataset import build_dataset
 
-    calls = []
-    real = apfd.extract.track_hands
-    monkeypatch.setattr(apfd.extract, "track_hands", lambda *a, **k: calls.append(1) or real(*a, **k))
+    calls = count_calls(monkeypatch, "track_hands")
     root, work = tmp_path / "apfd", tmp_path / "work"
 
     first = build_dataset(catalog=catalog, dataset=root, work=work)
@@ -68,9 +74,7 @@ def test_extract_flow_writes_contract_files_and_hits_the_cache_on_rerun(prefect_
     from apfd.contract import read_notes, read_video_meta
     from flows.extract import extract
 
-    calls = []
-    real = apfd.extract.find_keyboard
-    monkeypatch.setattr(apfd.extract, "find_keyboard", lambda *a, **k: calls.append(1) or real(*a, **k))
+    calls = count_calls(monkeypatch, "find_keyboard")
     kwargs = dict(video=sample_dir / "video.mp4", midi=sample_dir / "midi.mid", video_id="synth-7")
     meta = extract(out_dir=tmp_path / "out", **kwargs)
     table = read_notes(tmp_path / "out" / "notes.parquet")
@@ -90,9 +94,7 @@ def test_refresh_picks_up_inbox_videos_and_commits_only_on_change(prefect_harnes
 
     from flows.refresh import refresh, watch_inbox
 
-    calls = []
-    real = apfd.extract.track_hands
-    monkeypatch.setattr(apfd.extract, "track_hands", lambda *a, **k: calls.append(1) or real(*a, **k))
+    calls = count_calls(monkeypatch, "track_hands")
     inbox, root, work = tmp_path / "inbox", tmp_path / "apfd", tmp_path / "work"
     inbox.mkdir()
     shutil.copy(sample_dir / "video.mp4", inbox / "take-1.mp4")
