@@ -178,18 +178,17 @@ def _commit_once(root: Path, videos: list[dict], notes: list[pa.Table], metadata
 def info(root: Path) -> DatasetInfo:
     """Location, latest complete version and its counts."""
     root = Path(root)
-    builds = versions(root)
+    builds = _builds(root)
     if not builds:
         return DatasetInfo(root, None, None, 0, 0, 0)
-    latest = builds[-1]
+    latest = _counted(root, builds[-1])
     status = pl.read_delta(str(videos_path(root)), version=latest["videos_version"], columns=["status"])["status"]
     return DatasetInfo(root, latest["notes_version"], latest["name"], latest["n_notes"], len(status),
                        int((status == "failed").sum()))
 
 
-def versions(root: Path) -> list[dict]:
-    """Every complete named build: Delta versions of both tables, time, and counts then."""
-    root = Path(root)
+def _builds(root: Path) -> list[dict]:
+    """Every complete named build from the two tables' histories (no table data read)."""
     notes_dt = _load(notes_path(root))
     if notes_dt is None:
         return []
@@ -199,24 +198,34 @@ def versions(root: Path) -> list[dict]:
     for version, name in version_names(root):
         ts = times.get(version)
         out.append({"name": name, "notes_version": version, "videos_version": videos_by_name[name],
-                    "n_notes": DeltaTable(str(notes_path(root)), version=version).count(),
-                    "n_videos": DeltaTable(str(videos_path(root)), version=videos_by_name[name]).count(),
                     "committed_at": dt.datetime.fromtimestamp(ts / 1000, dt.timezone.utc).isoformat() if ts else None})
     return out
+
+
+def _counted(root: Path, build: dict) -> dict:
+    """A build with its row counts (reads that version of both tables)."""
+    return {**build, "n_notes": DeltaTable(str(notes_path(root)), version=build["notes_version"]).count(),
+            "n_videos": DeltaTable(str(videos_path(root)), version=build["videos_version"]).count()}
+
+
+def versions(root: Path) -> list[dict]:
+    """Every complete named build: Delta versions of both tables, time, and counts then."""
+    root = Path(root)
+    return [_counted(root, b) for b in _builds(root)]
 
 
 def resolve_version(root: Path, version: str | int | None) -> dict:
     """A build by name (``2026.12.13``) or by the notes table's Delta version; None = latest."""
     from apfd.errors import InputError
 
-    builds = versions(root)
+    builds = _builds(Path(root))
     if not builds:
         raise InputError(f"no dataset at {root}")
     if version is None:
-        return builds[-1]
+        return _counted(Path(root), builds[-1])
     for b in builds:
         if str(version) in (b["name"], str(b["notes_version"])):
-            return b
+            return _counted(Path(root), b)
     raise InputError(f"no dataset version {version!r} (have: {', '.join(b['name'] for b in builds)})")
 
 

@@ -61,11 +61,6 @@ def model_path(name: str) -> Path:
     return models_dir() / _check_name(name)
 
 
-def _sha256_file(path: Path) -> str:
-    """Content sha256, memoised on (path, size, mtime): cache keys ask for it on every task."""
-    return file_sha256(path)
-
-
 def load_manifest(directory: Path | None = None) -> dict:
     """The parsed ``manifest.json``; raises ModelError when missing or malformed."""
     path = (directory or models_dir()) / MANIFEST_NAME
@@ -92,7 +87,7 @@ def _verify_in(directory: Path, manifest: dict, name: str) -> str:
     expected = _pinned_sha256(manifest, name, directory)
     path = directory / name
     try:
-        actual = _sha256_file(path)
+        actual = file_sha256(path)  # memoised on (path, size, mtime): cache keys ask on every task
     except FileNotFoundError:
         raise ModelError(f"model file not found: {path} (set {ENV_VAR} or run models/export_onnx.py)") from None
     except OSError as exc:
