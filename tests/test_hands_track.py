@@ -106,10 +106,19 @@ def test_hand_leaves_and_comes_back() -> None:
     track, det = run(script, n)
     seen = track.seen()
     assert seen[:, 0].all()
-    assert seen[:15, 1].all() and not seen[15:30, 1].any() and seen[31:, 1].all()
+    assert seen[:15, 1].all() and not seen[15:30, 1].any() and seen[33:, 1].all()
     assert np.isnan(track.landmarks[20, 1]).all() and track.scores[20, 1] == 0
     assert 15 in det.palm_calls  # searched at once when the hand was lost ...
-    assert 16 not in det.palm_calls and 17 in det.palm_calls  # ... then every other frame
+    assert 16 not in det.palm_calls and 17 in det.palm_calls  # ... then after 2 frames,
+    assert [f for f in det.palm_calls if 15 <= f <= 33] == [15, 17, 21, 25, 29, 33]  # backing off to 4
+    assert not seen[30:33, 1].any()  # so a returning hand waits for the next search (<= 4 frames)
+
+
+def test_palm_search_backs_off_to_its_cap() -> None:
+    n = 200
+    track, det = run({i: two_hands(0)[:1] for i in range(n)}, n)  # one hand only, all along
+    gaps = np.diff(det.palm_calls)
+    assert gaps[0] == 2 and (gaps[1:] == 4).all()
 
 
 def test_single_hand_goes_to_its_slot() -> None:
@@ -152,3 +161,22 @@ def test_progress_is_reported() -> None:
 def test_params_override() -> None:
     track, det = run({i: two_hands(0) for i in range(12)}, 12, params=TrackerParams(redetect_every=5))
     assert det.palm_calls == [0, 5, 10]
+
+
+def test_interpolated_fills_skipped_frames_between_seen_ones() -> None:
+    n = 12
+    script = {i: two_hands(i) if i < 6 else two_hands(i)[:1] for i in range(n)}
+    det = ScriptedDetector(script)
+    track = track_video(((i, np.array([i])) for i in range(0, n, 3)), n, None, det)  # type: ignore[arg-type]
+    filled = track.interpolated(3)
+    np.testing.assert_array_equal(filled.frame_seen, track.frame_seen)  # still the frames the models saw
+    # frames 1, 2 and 4, 5 lie on the lines between the seen frames 0, 3 and 3, 6
+    x = track.landmarks[:, 0, 0, 0]
+    assert filled.landmarks[1:3, 0, 0, 0] == pytest.approx(x[0] + (x[3] - x[0]) * np.array([1, 2]) / 3)
+    assert filled.landmarks[4:6, 0, 0, 0] == pytest.approx(x[3] + (x[6] - x[3]) * np.array([1, 2]) / 3)
+    # the right hand is gone from frame 6 on: filled between 0 and 3, not between 3 and 6
+    assert np.isfinite(filled.landmarks[1:3, 1]).all() and np.isnan(filled.landmarks[4:, 1]).all()
+    assert np.isnan(filled.landmarks[10:, 0]).all()
+    assert (filled.scores[1:3] > 0).all()
+    # a gap wider than max_gap is not bridged
+    assert np.isnan(track.interpolated(2).landmarks[1, 0]).all()

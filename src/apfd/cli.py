@@ -69,6 +69,10 @@ def extract(video: Annotated[Path, typer.Argument(help="performance video (top-d
             video_id: Annotated[Optional[str], typer.Option("--video-id", help="id (default: file name)")] = None,
             mode: Annotated[str, typer.Option(help="finger assignment: improved or paper")] = "improved",
             overlay: Annotated[Optional[Path], typer.Option(help="also write an overlay video (mp4) here")] = None,
+            frame_step: Annotated[int, typer.Option("--frame-step", min=1, max=10,
+                                                    help="run the hand models on every k-th frame, "
+                                                         "interpolating between (faster, less exact: "
+                                                         "docs/speed.md)")] = 1,
             ) -> None:
     """Assign a finger distribution to every note of one video."""
     from apfd.assign import AssignParams
@@ -86,7 +90,7 @@ def extract(video: Annotated[Path, typer.Argument(help="performance video (top-d
             bar.update(tasks[stage], completed=done)
 
         meta = extract_video(video, midi, out_dir, audio=audio, offset=offset, video_id=video_id,
-                             params=AssignParams(mode=mode), progress=progress)
+                             params=AssignParams(mode=mode), frame_step=frame_step, progress=progress)
         if overlay is not None:
             from apfd.overlay import render_overlay
 

@@ -23,7 +23,7 @@ from apfd.contract import VideoMeta, atomic_write_bytes, validate_notes
 from apfd.errors import InputError
 from apfd.keys import KeyboardGeometry
 from apfd.midi import Notes, read_midi
-from apfd.video import VideoInfo, check_file, iter_frames, probe
+from apfd.video import VideoInfo, check_file, iter_frames, prefetch, probe
 
 VIDEO_ID = re.compile(r"^[A-Za-z0-9._-]{1,128}$")
 
@@ -71,12 +71,16 @@ def find_keyboard(info: VideoInfo, notes: Notes, n_frames: int = 24, seed: int =
     return detect_keyboard_in_video(info.path, n_frames=n_frames, seed=seed, pitch_range=notes.pitch_range)
 
 
-def track_hands(info: VideoInfo, keyboard: KeyboardGeometry, progress: Progress | None = None):
-    """Hand landmarks for every frame (``HandTrack``)."""
+def track_hands(info: VideoInfo, keyboard: KeyboardGeometry, progress: Progress | None = None,
+                frame_step: int = 1):
+    """Hand landmarks for every frame (``HandTrack``): the models see every ``frame_step``-th
+    frame, and the frames between are interpolated."""
     from apfd.hands.track import track_video
 
     report = (lambda done: progress("hands", done, info.n_frames)) if progress else None
-    return track_video(iter_frames(info.path), info.n_frames, keyboard, progress=report)
+    frames = prefetch(iter_frames(info.path, step=frame_step))
+    track = track_video(frames, info.n_frames, keyboard, progress=report)
+    return track.interpolated(frame_step) if frame_step > 1 else track
 
 
 def align(info: VideoInfo, notes: Notes, keyboard: KeyboardGeometry, landmarks: np.ndarray,
@@ -115,10 +119,11 @@ def assign(video_id: str, info: VideoInfo, notes: Notes, keyboard: KeyboardGeome
     return Assignment(table, pc, mlc)
 
 
-def hands_summary(landmarks: np.ndarray) -> dict:
+def hands_summary(landmarks: np.ndarray, frame_step: int = 1) -> dict:
     seen = np.isfinite(landmarks[:, :, 0, 0])  # [frames, 2]
     n = max(len(seen), 1)
     return {
+        "frame_step": int(frame_step),
         "left_seen_share": round(float(seen[:, 0].sum() / n), 4),
         "right_seen_share": round(float(seen[:, 1].sum() / n), 4),
         "both_seen_share": round(float(seen.all(axis=1).sum() / n), 4),
@@ -145,7 +150,8 @@ def write_outputs(out_dir: Path, table: pa.Table, meta: VideoMeta, track=None) -
 
 def build_meta(video_id: str, info: VideoInfo, notes: Notes, keyboard: KeyboardGeometry,
                al: alignment.Alignment, result: Assignment, landmarks: np.ndarray,
-               models: dict[str, str], timings: dict[str, float], params: AssignParams) -> VideoMeta:
+               models: dict[str, str], timings: dict[str, float], params: AssignParams,
+               frame_step: int = 1) -> VideoMeta:
     return VideoMeta(
         video_id=video_id,
         fps=info.fps,
@@ -161,7 +167,7 @@ def build_meta(video_id: str, info: VideoInfo, notes: Notes, keyboard: KeyboardG
         mean_log_confidence=result.mean_log_confidence,
         models=models,
         timings_s={k: round(v, 3) for k, v in timings.items()},
-        hands=hands_summary(landmarks),
+        hands=hands_summary(landmarks, frame_step),
         assignment=dataclasses.asdict(params),
     )
 
@@ -180,7 +186,7 @@ class _Timer:
 def extract_video(video: Path, midi: Path, out_dir: Path, *, audio: Path | None = None,
                   offset: float | None = None, video_id: str | None = None,
                   params: AssignParams = AssignParams(), keyboard_frames: int = 24, seed: int = 0,
-                  progress: Progress | None = None) -> VideoMeta:
+                  frame_step: int = 1, progress: Progress | None = None) -> VideoMeta:
     """Run every stage in order and write the two output files."""
     from apfd.models import model_sha256s
 
@@ -192,11 +198,12 @@ def extract_video(video: Path, midi: Path, out_dir: Path, *, audio: Path | None 
     with timer("keyboard"):
         keyboard = find_keyboard(info, notes, keyboard_frames, seed)
     with timer("hands"):
-        track = track_hands(info, keyboard, progress)
+        track = track_hands(info, keyboard, progress, frame_step)
     with timer("alignment"):
         al = align(info, notes, keyboard, track.landmarks, offset, audio, params)
     with timer("assignment"):
         result = assign(vid, info, notes, keyboard, track.landmarks, al.offset, params)
-    meta = build_meta(vid, info, notes, keyboard, al, result, track.landmarks, models, timer.timings, params)
+    meta = build_meta(vid, info, notes, keyboard, al, result, track.landmarks, models, timer.timings, params,
+                      frame_step)
     write_outputs(out_dir, result.table, meta, track)
     return meta

@@ -30,7 +30,8 @@ MANIFEST_NAME = "manifest.json"
 ENV_VAR = "APFD_MODELS_DIR"
 DEFAULT_MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 
-INTRA_OP_THREADS = 2
+#: one thread per call: batches run as parallel calls (apfd.hands.landmarks.Runner)
+INTRA_OP_THREADS = 1
 INTER_OP_THREADS = 1
 
 _lock = threading.Lock()
@@ -112,7 +113,7 @@ def model_sha256s() -> dict[str, str]:
 
 
 def session_options() -> "onnxruntime.SessionOptions":
-    """The CPU session settings used for every model (2 intra-op threads, no spinning)."""
+    """The CPU session settings used for every model (1 intra-op thread, no spinning)."""
     import onnxruntime as ort
 
     opts = ort.SessionOptions()

@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+import bisect
+import queue
+import threading
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import cv2
 import numpy as np
 
 from apfd.errors import InputError
+
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -75,14 +81,25 @@ def probe(path: Path) -> VideoInfo:
     return VideoInfo(path=path, fps=fps, n_frames=max(n, 1), width=w, height=h, has_audio=has_audio)
 
 
-def iter_frames(path: Path, start: int = 0, stop: int | None = None) -> Iterator[tuple[int, np.ndarray]]:
-    """Yield (frame index, BGR frame) sequentially from ``start`` to ``stop`` (exclusive)."""
+def iter_frames(path: Path, start: int = 0, stop: int | None = None,
+                step: int = 1) -> Iterator[tuple[int, np.ndarray]]:
+    """Yield (frame index, BGR frame) for every ``step``-th frame from ``start`` to ``stop``.
+
+    Frames in between are only grabbed (decoded, not converted to BGR), which
+    costs ~60 % of a full read.
+    """
+    step = max(1, int(step))
     cap = cv2.VideoCapture(str(path))
     try:
         if start:
             cap.set(cv2.CAP_PROP_POS_FRAMES, start)
         i = start
         while stop is None or i < stop:
+            if (i - start) % step:
+                if not cap.grab():
+                    return
+                i += 1
+                continue
             ok, frame = cap.read()
             if not ok:
                 return
@@ -92,30 +109,90 @@ def iter_frames(path: Path, start: int = 0, stop: int | None = None) -> Iterator
         cap.release()
 
 
-def read_frames(path: Path, indices: Iterable[int]) -> dict[int, np.ndarray]:
-    """Read the given frames; sequential grabs are used between close indices."""
+def prefetch(items: Iterable[T], depth: int = 4) -> Iterator[T]:
+    """Iterate ``items`` from a background thread, ``depth`` ahead: decoding (which releases
+    the GIL) overlaps the caller's work. Errors in the producer are re-raised here; leaving
+    the loop early stops the producer."""
+    q: queue.Queue = queue.Queue(maxsize=max(1, depth))
+    stop = threading.Event()
+    done = object()
+
+    def produce() -> None:
+        try:
+            for item in items:
+                while not stop.is_set():
+                    try:
+                        q.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            q.put(done)
+        except BaseException as exc:  # handed to the consumer
+            q.put(exc)
+
+    worker = threading.Thread(target=produce, name="apfd-decode", daemon=True)
+    worker.start()
+    try:
+        while True:
+            item = q.get()
+            if item is done:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        worker.join(timeout=5)
+
+
+def _keyframe_before(keyframes: Sequence[int], idx: int) -> int:
+    i = bisect.bisect_right(keyframes, idx) - 1
+    return keyframes[i] if i >= 0 else 0
+
+
+def decode_cost(indices: Iterable[int], keyframes: Sequence[int]) -> int:
+    """Frames :func:`read_frames` decodes to read ``indices``: for each target, on from the
+    last one read or from the keyframe before it, whichever is nearer."""
+    pos, cost = -1, 0
+    for idx in sorted(set(int(i) for i in indices)):
+        seek = idx - _keyframe_before(keyframes, idx) + 1
+        cost += min(idx - pos, seek) if pos >= 0 else seek
+        pos = idx
+    return cost
+
+
+def read_frames(path: Path, indices: Iterable[int],
+                keyframes: Sequence[int] | None = None) -> dict[int, np.ndarray]:
+    """Read the given frames (BGR). PyAV decodes on from the last frame read, or seeks to the
+    keyframe before the target when that is nearer (a target on a keyframe costs one frame)."""
+    import av
+
     wanted = sorted(set(int(i) for i in indices))
     out: dict[int, np.ndarray] = {}
     if not wanted:
         return out
-    cap = cv2.VideoCapture(str(path))
-    try:
+    with av.open(str(path)) as container:
+        vs = container.streams.video[0]
+        vs.thread_type = "AUTO"
+        rate = vs.average_rate or vs.base_rate or vs.guessed_rate
+        fps, tb, start = float(rate), vs.time_base, vs.start_time or 0
+        if keyframes is None:
+            keyframes = keyframe_indices(path, fps)
+        frames: Iterator | None = None
         pos = -1
         for idx in wanted:
-            if idx <= pos or idx - pos > 30:
-                cap.set(cv2.CAP_PROP_POS_FRAMES, idx)
-                pos = idx - 1
-            while pos < idx - 1:
-                if not cap.grab():
-                    return out
-                pos += 1
-            ok, frame = cap.read()
-            pos += 1
-            if not ok:
+            if frames is None or idx - pos > idx - _keyframe_before(keyframes, idx) + 1:
+                container.seek(start + int(round(idx / fps / tb)), stream=vs, backward=True, any_frame=False)
+                frames = container.decode(vs)
+            for frame in frames:
+                pos = round(float((frame.pts - start) * tb) * fps) if frame.pts is not None else pos + 1
+                if pos >= idx:
+                    out[idx] = frame.to_ndarray(format="bgr24")
+                    break
+            else:
                 break
-            out[idx] = frame
-    finally:
-        cap.release()
     return out
 
 
@@ -125,6 +202,41 @@ def sample_frame_indices(n_frames: int, n: int, seed: int = 0) -> list[int]:
     rng = np.random.default_rng(seed)
     edges = np.linspace(0, n_frames, n + 1)
     return sorted({int(min(n_frames - 1, rng.uniform(a, b))) for a, b in zip(edges[:-1], edges[1:])})
+
+
+def keyframe_indices(path: Path, fps: float) -> list[int]:
+    """Indices of the video's keyframes, from the container's packets (demuxed, not decoded)."""
+    import av
+
+    out: set[int] = set()
+    try:
+        with av.open(str(path)) as container:
+            vs = container.streams.video[0]
+            start = vs.start_time or 0
+            for packet in container.demux(vs):
+                if packet.is_keyframe and packet.pts is not None:
+                    out.add(max(0, round(float((packet.pts - start) * vs.time_base) * fps)))
+    except Exception:  # an unreadable index only loses the shortcut: callers fall back to seeking
+        return []
+    return sorted(out)
+
+
+def cheap_sample_indices(n_frames: int, n: int, keyframes: Sequence[int], seed: int = 0,
+                         budget: int = 1000, reach: int = 50, at_least: int = 8) -> list[int]:
+    """:func:`sample_frame_indices`, or, when reading those would decode more than ``budget``
+    frames (long GOPs: ~90 frames a target on Bach's 10-s GOP), targets moved to the keyframe
+    before them when they lie more than ``reach`` frames after it. When that leaves fewer
+    than ``at_least`` distinct frames, the unmoved targets fill up the rest."""
+    targets = sample_frame_indices(n_frames, n, seed)
+    if not keyframes or decode_cost(targets, keyframes) <= budget:
+        return targets
+    keys = sorted(keyframes)
+    chosen = {t if t - _keyframe_before(keys, t) <= reach else _keyframe_before(keys, t) for t in targets}
+    for t in targets:
+        if len(chosen) >= min(at_least, len(targets)):
+            break
+        chosen.add(t)
+    return sorted(chosen)
 
 
 def load_image(path: Path) -> np.ndarray:

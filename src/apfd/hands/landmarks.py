@@ -1,16 +1,22 @@
 """Model calls: an ONNX runner with canonical output names, and the landmark step.
 
 Both MediaPipe models are wrapped by :class:`Runner`, which feeds an NHWC
-float32 batch and returns the outputs under canonical names; it batches when
-the model's batch axis is dynamic and loops otherwise. Any callable with the
-same signature (a fake in tests, a TFLite interpreter in experiments) can
-stand in for it.
+float32 batch and returns the outputs under canonical names. The exported
+models have a batch of 1, so a batch (both hands' crops, the palm tiles) is
+run as single-item calls spread over a small thread pool: onnxruntime releases
+the GIL, and on 2 cores two 1-thread calls at once beat one 2-thread call
+after another (8.8 vs 10.8 ms for two hands, ``bench/run.py``). Any callable
+with the same signature (a fake in tests, a TFLite interpreter in
+experiments) can stand in for it.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -23,6 +29,12 @@ PALM_OUTPUTS = ("regressors", "scores")
 LANDMARK_OUTPUTS = ("landmarks", "presence", "handedness", "world_landmarks")
 
 ModelFn = Callable[[np.ndarray], dict[str, np.ndarray]]
+
+
+@lru_cache(maxsize=1)
+def _pool() -> ThreadPoolExecutor:
+    """The process's model-call threads: one per core, at most 4."""
+    return ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1)), thread_name_prefix="apfd-model")
 
 
 class Runner:
@@ -49,12 +61,14 @@ class Runner:
     def __call__(self, batch: np.ndarray) -> dict[str, np.ndarray]:
         batch = np.ascontiguousarray(batch, dtype=np.float32)
         if self.batched or len(batch) == 1:
-            outs = self.session.run(self.names, {self.input_name: batch})  # type: ignore[attr-defined]
+            outs = self._run(batch)
         else:
-            parts = [self.session.run(self.names, {self.input_name: batch[i : i + 1]})  # type: ignore[attr-defined]
-                     for i in range(len(batch))]
+            parts = list(_pool().map(self._run, [batch[i : i + 1] for i in range(len(batch))]))
             outs = [np.concatenate([p[k] for p in parts]) for k in range(len(self.names))]
         return dict(zip(self.keys, outs))
+
+    def _run(self, batch: np.ndarray) -> list[np.ndarray]:
+        return self.session.run(self.names, {self.input_name: batch})  # type: ignore[attr-defined]
 
 
 @dataclass

@@ -1,8 +1,9 @@
 """Video hand tracking: landmark regions follow the hands, palms are searched rarely.
 
 As in MediaPipe's tracking graph, each hand's next region comes from its
-landmarks, and the (tiled, costly) palm detector runs only when a hand is
-missing, when a tracked hand fades, or every ``redetect_every`` frames. Hands
+landmarks, and the (tiled, costly: 14 tiles on Bach) palm detector runs only
+when a hand is missing or a tracked hand fades (backing off while searches
+find nothing), and every ``redetect_every`` frames as a check on drift. Hands
 keep their left/right slot: a tracked hand carries a decaying vote of its
 handedness evidence, and slots are assigned jointly with the wrists' x order
 and nearness to where each slot was last seen, so one bad frame cannot swap them.
@@ -59,6 +60,31 @@ class HandTrack:
         buf = io.BytesIO()
         np.savez_compressed(buf, landmarks=self.landmarks, scores=self.scores, frame_seen=self.frame_seen)
         return buf.getvalue()
+
+    def interpolated(self, max_gap: int) -> "HandTrack":
+        """Frames the models skipped, filled linearly between the processed frames either side.
+
+        A hand is filled in only where it is present in both neighbours and they
+        are at most ``max_gap`` frames apart; ``frame_seen`` still marks the
+        frames the models saw.
+        """
+        out = HandTrack(self.landmarks.copy(), self.scores.copy(), self.frame_seen.copy())
+        done = np.flatnonzero(self.frame_seen)
+        if len(done) < 2:
+            return out
+        skipped = np.flatnonzero(~self.frame_seen)
+        skipped = skipped[(skipped > done[0]) & (skipped < done[-1])]
+        nxt = np.searchsorted(done, skipped)
+        a, b = done[nxt - 1], done[nxt]
+        near = (b - a) <= max_gap
+        w = ((skipped - a) / np.maximum(b - a, 1)).astype(np.float32)[:, None, None]
+        present = self.seen()
+        for s in (LEFT, RIGHT):
+            ok = near & present[a, s] & present[b, s]
+            f, wa, wb = skipped[ok], a[ok], b[ok]
+            out.landmarks[f, s] = (1 - w[ok]) * self.landmarks[wa, s] + w[ok] * self.landmarks[wb, s]
+            out.scores[f, s] = np.minimum(self.scores[wa, s], self.scores[wb, s])
+        return out
 
     def save(self, path: Path) -> None:
         Path(path).write_bytes(self.to_bytes())
@@ -135,9 +161,13 @@ class _Track:
 class TrackerParams:
     """Knobs of the tracker (frame units)."""
 
-    redetect_every: int = 50
-    retry_every: int = 2  # palm search period while fewer than two hands are tracked
-    fade_presence: float = 0.8  # a tracked hand below this triggers a palm search
+    redetect_every: int = 250  # 10 s at 25 fps; each search costs ~14 model calls
+    retry_every: int = 2  # first palm search period while fewer than two hands are tracked ...
+    retry_max: int = 4  # ... doubling after each search that finds nothing, up to this: a
+    # cap of 12 lost 6 % of the left hand's frames on the suite's coloured-light video
+    fade_presence: float = 0.8  # a tracked hand below this triggers a palm search, backing
+    # off up to redetect_every: a fading hand is still tracked, and a search skips palms
+    # inside tracked hands, so repeated searches rarely add anything
     vote_decay: float = 0.97
     same_hand_iou: float = 0.3
     slot_memory: int = 50  # frames a lost slot's last position still counts
@@ -153,6 +183,7 @@ class _State:
     last_pos: list[np.ndarray | None] = field(default_factory=lambda: [None, None])
     last_seen: list[int] = field(default_factory=lambda: [-(10**9), -(10**9)])
     last_detect: int = -(10**9)
+    retry: int = 0  # current palm search period while a hand is missing or faded
 
 
 def _same_hand(a: Hand, b: Hand, iou: float) -> bool:
@@ -199,21 +230,21 @@ def _evidence(hand: Hand) -> float:
 
 def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
                 keyboard: KeyboardGeometry | None, detector: HandDetector | None = None,
-                redetect_every: int = 50, progress: Callable[[int], None] | None = None,
+                redetect_every: int | None = None, progress: Callable[[int], None] | None = None,
                 params: TrackerParams | None = None) -> HandTrack:
     """Landmarks of the left and right hand in every frame of a video.
 
-    ``frames`` may skip indices (those stay unseen); ``params``, when given,
-    overrides ``redetect_every``. ``progress`` gets the number of frames done.
+    ``frames`` may skip indices (those stay unseen: see :meth:`HandTrack.interpolated`);
+    ``params``, when given, overrides ``redetect_every``. ``progress`` gets the
+    number of frames of the video passed so far.
     """
-    params = params or TrackerParams(redetect_every=redetect_every)
+    params = params or (TrackerParams() if redetect_every is None else TrackerParams(redetect_every=redetect_every))
     det = detector if detector is not None else HandDetector()
     out = HandTrack.empty(n_frames)
     filters = [OneEuro(params.fps), OneEuro(params.fps)]
     owners: list[int | None] = [None, None]  # id of the track each filter follows
     state = _State()
     prev_frame = None
-    done = 0
     for idx, image in frames:
         if not 0 <= idx < n_frames:
             continue
@@ -235,9 +266,8 @@ def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
         for s in (LEFT, RIGHT):
             if s not in present:
                 owners[s] = None
-        done += 1
         if progress is not None:
-            progress(done)
+            progress(idx + 1)
     return out
 
 
@@ -257,12 +287,18 @@ def step(det: HandDetector, image: np.ndarray, frame: int, keyboard: KeyboardGeo
         if not any(_same_hand(k.hand, h, params.same_hand_iou) for k in kept):
             kept.append(t)
     since = frame - state.last_detect
-    need = (since >= params.redetect_every
-            or (len(kept) < 2 and (len(kept) < len(tracks) or since >= params.retry_every))
-            or any(t.hand.presence < params.fade_presence for t in kept))
+    lost = len(kept) < len(tracks)
+    missing = len(kept) < 2
+    wanting = missing or any(t.hand.presence < params.fade_presence for t in kept)
+    need = (since >= params.redetect_every or lost
+            or (wanting and since >= max(state.retry, params.retry_every)))
     if need:
         state.last_detect = frame
-        kept += _new_tracks(det, image, keyboard, kept, params)
+        new = _new_tracks(det, image, keyboard, kept, params)
+        cap = params.retry_max if missing else params.redetect_every
+        state.retry = (params.retry_every if new or lost
+                       else min(cap, max(state.retry, params.retry_every) * 2))
+        kept += new
     kept = sorted(kept, key=lambda t: -t.hand.score)[:2]
     assign_slots(kept, state, frame, params)
     for t in kept:
