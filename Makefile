@@ -10,7 +10,7 @@ export PREFECT_SERVER_ANALYTICS_ENABLED := false
 export PREFECT_LOCAL_STORAGE_PATH ?= $(CURDIR)/.apfd-cache/results
 export PREFECT_RESULTS_PERSIST_BY_DEFAULT := true
 
-.PHONY: run test lint install models models-check eval-synthetic bench bench-mediapipe-env fuzz server worker deploy clean
+.PHONY: run test lint install models models-check eval-synthetic bench bench-refresh bench-mediapipe-env fuzz server worker deploy clean
 
 $(STAMP): pyproject.toml requirements.lock
 	$(PYTHON) -m venv $(VENV)
@@ -63,6 +63,11 @@ deploy: $(STAMP)
 # MediaPipe Hands frames/s on the same files; dataset commit and query times.
 bench: $(STAMP)
 	$(BIN)/python bench/run.py
+
+# Incremental refresh: a full build of 20 synthetic videos, then a refresh with 1 new video and one
+# with nothing new (no version); prints the times and the refresh / full ratio, writes bench/out/refresh.json.
+bench-refresh: $(STAMP)
+	$(BIN)/python bench/refresh.py
 
 # Optional: MediaPipe 0.10.14 in its own venv (it pins numpy < 2), for the comparison in `make bench`.
 bench-mediapipe-env:

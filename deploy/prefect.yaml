@@ -3,7 +3,8 @@
 #   make worker          # runs them
 #   prefect deployment run 'refresh/nightly'
 # The repository root is the working directory of every run (APFD_REPO, set by `make deploy`);
-# APFD_* settings in the worker's environment (APFD_DATASET, APFD_CATALOG, APFD_INBOX, ...) apply.
+# APFD_* settings in the worker's environment (APFD_DATASET, APFD_CATALOG, APFD_INBOX, ...) apply,
+# APFD_TASK_RUNNER / APFD_DASK_ADDRESS / APFD_MAX_WORKERS included (how a refresh fans out its videos).
 name: apfd
 prefect-version: 3.1.0
 

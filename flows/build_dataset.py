@@ -6,8 +6,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from prefect import flow, get_run_logger, task
+from prefect.cache_policies import NO_CACHE
 from prefect.artifacts import create_markdown_artifact, create_table_artifact
 from prefect.runtime import flow_run
+from prefect.transactions import CommitMode, transaction
 
 import apfd
 from apfd import dataset as ds
@@ -19,8 +21,9 @@ from apfd.errors import ApfdError
 from apfd.fetch import Downloader, is_url
 from apfd.fingerprint import code_version, file_sha256, fingerprint
 from apfd.models import model_sha256s
-from flows.extract import extract
+from flows.extract import run_stages
 from tasks.cache import retry_on_io
+from tasks.runners import FromSettings, describe
 
 SAMPLE_SEED = 0
 SAMPLE_SECONDS = 20.0
@@ -59,10 +62,10 @@ def commit(root: Path, rows: list[dict], tables: list, metadata: dict, n_videos:
 
 
 def extract_key(files: dict[str, Path], entry: CatalogEntry, params: AssignParams,
-                corrections: Path | None) -> str:
+                corrections: Path | None, frame_step: int = 1) -> str:
     """What a video's rows depend on (inputs, reviewers' corrections, parameters, models, code)."""
     return fingerprint(files.get("video"), files.get("midi"), files.get("audio"), corrections, entry.offset,
-                       params, model_sha256s(), code_version())
+                       params, frame_step, model_sha256s(), code_version())
 
 
 def corrections_file(video_id: str) -> Path | None:
@@ -100,44 +103,83 @@ def gather_entries(catalog: Path | None, inbox: Path | None, work_dir: Path) -> 
     return entries
 
 
-@flow(name="build-dataset", flow_run_name="build-dataset")
+@task(name="extract-video", task_run_name="extract-video[{entry.video_id}]", cache_policy=NO_CACHE,
+      persist_result=False)
+def extract_video(entry: CatalogEntry, work_dir: Path, mode: str, held: tuple[str, str] | None,
+                  corrections: Path | None, frame_step: int = 1) -> dict:
+    """One video's whole unit of work, submitted to the build's task runner (a thread or a Dask worker).
+
+    Fetches the inputs, skips the video when its ``extract_key`` is what the dataset holds, else
+    runs the stage tasks (each cached on content) as nested task runs. Returns ``{"row": the
+    videos-table row, "notes": its notes table or None, "recomputed": bool}``; a failure becomes a
+    ``failed`` row with its reason, never an exception, so one video never stops the others.
+    """
+    log = get_run_logger()
+    out_dir = work_dir / "videos" / entry.video_id
+    key = None
+    try:
+        files = fetch_inputs(entry, work_dir / "downloads")
+        key = extract_key(files, entry, AssignParams(mode=mode), corrections, frame_step)
+        if held == (key, "ok"):
+            log.info("%s: unchanged since the last commit, not recomputed", entry.video_id)
+            return {"row": {"video_id": entry.video_id, "extract_key": key, "status": "ok"},  # kept as is
+                    "notes": None, "recomputed": False}
+        # each stage's cache record is written as soon as the stage ends (EAGER), as it is in the
+        # extract flow, not only when this whole task ends: a crash or a failing later stage keeps them
+        with transaction(commit_mode=CommitMode.EAGER):
+            run_stages(video=files["video"], midi=files["midi"], out_dir=out_dir, video_id=entry.video_id,
+                       audio=files.get("audio"), offset=entry.offset, mode=mode, frame_step=frame_step)
+        table = video_notes(out_dir, corrections)
+        meta = read_video_meta(out_dir / "video.json")
+        row = ds.video_row(meta, video_id=entry.video_id, extract_key=key,
+                           video_sha256=_sha(files.get("video")), midi_sha256=_sha(files.get("midi")),
+                           catalog=entry.model_dump())
+        log.info("%s: %d notes extracted", entry.video_id, meta.n_notes)
+        return {"row": row, "notes": table, "recomputed": True}
+    except Exception as exc:  # one video's failure never stops the build
+        log.error("%s failed: %s", entry.video_id, _reason(exc))
+        return {"row": failed_row(entry, key, exc), "notes": None, "recomputed": True}
+
+
+def failed_row(entry: CatalogEntry, key: str | None, exc: BaseException) -> dict:
+    return ds.video_row(None, video_id=entry.video_id, extract_key=key or "", video_sha256=None,
+                        midi_sha256=None, reason=_reason(exc), catalog=entry.model_dump())
+
+
+@flow(name="build-dataset", flow_run_name="build-dataset", task_runner=FromSettings())
 def build_dataset(catalog: Path | None = None, dataset: Path | None = None, work: Path | None = None,
-                  mode: str = "improved", inbox: Path | None = None) -> dict:
+                  mode: str = "improved", inbox: Path | None = None, frame_step: int = 1) -> dict:
     """Build (or refresh) the dataset; returns its location, version and counts.
 
-    Videos whose inputs, parameters, models and code are unchanged since the dataset's
-    last commit are not extracted again; if nothing changed, nothing is committed.
+    Each video is one ``extract-video`` task submitted to the flow's task runner (threads, or
+    Dask: ``APFD_TASK_RUNNER`` / ``APFD_DASK_ADDRESS``), so videos run side by side. Videos
+    whose inputs, parameters, models and code are unchanged since the dataset's last commit
+    are not extracted again; if nothing changed, nothing is committed.
     """
+    from prefect.context import FlowRunContext
+
     log = get_run_logger()
     s = settings()
     root = Path(dataset) if dataset else s.dataset_dir
     work_dir = Path(work) if work else s.work_dir
-    params = AssignParams(mode=mode)
     held = ds.current_keys(root)
-    rows, tables = [], []
-    for entry in gather_entries(catalog, inbox, work_dir):
-        out_dir = work_dir / "videos" / entry.video_id
-        key = None
+    entries = gather_entries(catalog, inbox, work_dir)
+    ctx = FlowRunContext.get()
+    log.info("%d videos on %s", len(entries), describe(ctx.task_runner) if ctx else "?")
+    futures = [extract_video.submit(entry, work_dir, mode, held.get(entry.video_id),
+                                    corrections_file(entry.video_id), frame_step) for entry in entries]
+    rows, tables, recomputed = [], [], []
+    for entry, future in zip(entries, futures):  # catalog order
         try:
-            files = fetch_inputs(entry, work_dir / "downloads")
-            fixes = corrections_file(entry.video_id)
-            key = extract_key(files, entry, params, fixes)
-            if held.get(entry.video_id) == (key, "ok"):
-                log.info("%s: unchanged since the last commit, not recomputed", entry.video_id)
-                rows.append({"video_id": entry.video_id, "extract_key": key, "status": "ok"})  # kept as is
-                continue
-            extract(video=files["video"], midi=files["midi"], out_dir=out_dir, video_id=entry.video_id,
-                    audio=files.get("audio"), offset=entry.offset, mode=mode)
-            tables.append(video_notes(out_dir, fixes))
-            meta = read_video_meta(out_dir / "video.json")
-            rows.append(ds.video_row(meta, video_id=entry.video_id, extract_key=key,
-                                     video_sha256=_sha(files.get("video")), midi_sha256=_sha(files.get("midi")),
-                                     catalog=entry.model_dump()))
-            log.info("%s: %d notes extracted", entry.video_id, meta.n_notes)
-        except Exception as exc:  # one video's failure never stops the build
+            out = future.result()
+        except Exception as exc:  # the unit itself was lost (a worker died, a result did not arrive)
             log.error("%s failed: %s", entry.video_id, _reason(exc))
-            rows.append(ds.video_row(None, video_id=entry.video_id, extract_key=key or "", video_sha256=None,
-                                     midi_sha256=None, reason=_reason(exc), catalog=entry.model_dump()))
+            out = {"row": failed_row(entry, None, exc), "notes": None, "recomputed": True}
+        rows.append(out["row"])
+        if out["notes"] is not None:
+            tables.append(out["notes"])
+        if out["recomputed"]:
+            recomputed.append(entry.video_id)
     metadata = {"flow_run_id": str(flow_run.get_id() or ""), "code_version": code_version(),
                 "apfd_version": apfd.__version__, "models": model_sha256s()}
     name = commit(root, rows, tables, metadata, len(rows))
@@ -148,7 +190,7 @@ def build_dataset(catalog: Path | None = None, dataset: Path | None = None, work
         log.info("committed dataset version %s (Delta %s)", name, info.version)
     summary = {"location": str(info.location.resolve()), "version": info.version, "name": info.name,
                "committed": name is not None, "n_notes": info.n_notes, "n_videos": info.n_videos,
-               "n_failed": info.n_failed}
+               "n_failed": info.n_failed, "recomputed": recomputed}
     create_table_artifact(key="apfd-build-videos", description="videos of this build", table=[
         {"video_id": r["video_id"], "status": r["status"], "notes": r.get("n_notes"),
          "offset_s": r.get("midi_to_video_offset_s"), "alignment": r.get("alignment_method"),

@@ -20,8 +20,20 @@ from tasks import stages as t
 @flow(name="extract", flow_run_name="extract-{video_id}", log_prints=False)
 def extract(video: Path, midi: Path, out_dir: Path, video_id: str | None = None, audio: Path | None = None,
             offset: float | None = None, mode: str = "improved", keyboard_frames: int = 24,
-            seed: int = 0) -> dict:
+            seed: int = 0, frame_step: int = 1) -> dict:
     """Extract one video; returns its ``video.json`` as a dict."""
+    return run_stages(video, midi, out_dir, video_id=video_id, audio=audio, offset=offset, mode=mode,
+                      keyboard_frames=keyboard_frames, seed=seed, frame_step=frame_step)
+
+
+def run_stages(video: Path, midi: Path, out_dir: Path, video_id: str | None = None, audio: Path | None = None,
+               offset: float | None = None, mode: str = "improved", keyboard_frames: int = 24,
+               seed: int = 0, frame_step: int = 1) -> dict:
+    """The stage tasks of one video in order, then its outputs and its Markdown artifact.
+
+    Runs inside a flow (``extract``) or inside a task (the build's ``extract-video``, where
+    the stages become nested task runs); returns ``video.json`` as a dict.
+    """
     log = get_run_logger()
     vid = stages.safe_video_id(video_id, Path(video))
     params = AssignParams(mode=mode)
@@ -37,13 +49,13 @@ def extract(video: Path, midi: Path, out_dir: Path, video_id: str | None = None,
     log.info("%s: %d frames at %.2f fps, %d notes", vid, info.n_frames, info.fps, len(notes))
     keyboard = timed("keyboard", t.find_keyboard, vid, info, notes, keyboard_frames, seed)
     log.info("%s: keyboard of %d keys from pitch %d", vid, keyboard.n_keys, keyboard.lowest_pitch)
-    track = timed("hands", t.track_hands, vid, info, keyboard)
+    track = timed("hands", t.track_hands, vid, info, keyboard, frame_step)
     al = timed("alignment", t.align, vid, info, notes, keyboard, track.landmarks, offset,
                Path(audio) if audio else None, params)
     log.info("%s: offset %.3f s (%s)", vid, al.offset, al.method)
     result = timed("assignment", t.assign, vid, info, notes, keyboard, track.landmarks, al.offset, params)
     meta = stages.build_meta(vid, info, notes, keyboard, al, result, track.landmarks, model_sha256s(),
-                             timings, params)
+                             timings, params, frame_step)
     t.write_outputs(vid, Path(out_dir), result, meta, track)
     create_markdown_artifact(key=f"video-{vid.lower().replace('_', '-').replace('.', '-')}"[:64],
                              markdown=video_report(meta, result), description=f"APFD extraction of {vid}")

@@ -22,12 +22,13 @@ DISCOVERED = "apfd.video.discovered"
 
 @flow(name="refresh", flow_run_name="refresh")
 def refresh(catalog: Path | None = None, inbox: Path | None = None, dataset: Path | None = None,
-            work: Path | None = None, mode: str = "improved") -> dict:
+            work: Path | None = None, mode: str = "improved", frame_step: int = 1) -> dict:
     s = settings()
     catalog = Path(catalog) if catalog else (s.catalog_file if s.catalog_file.is_file() else None)
     inbox = Path(inbox) if inbox else s.inbox_dir
     inbox.mkdir(parents=True, exist_ok=True)
-    return build_dataset(catalog=catalog, dataset=dataset, work=work, mode=mode, inbox=inbox)
+    return build_dataset(catalog=catalog, dataset=dataset, work=work, mode=mode, inbox=inbox,
+                         frame_step=frame_step)
 
 
 @flow(name="watch-inbox", flow_run_name="watch-inbox")

@@ -86,6 +86,15 @@ def test_extract_flow_writes_contract_files_and_hits_the_cache_on_rerun(prefect_
     assert len(calls) <= 1  # the second run is all cache hits (0 if an earlier test cached the keyboard)
     assert read_notes(tmp_path / "again" / "notes.parquet").equals(table)
 
+    # another frame step is another hands result, not a cache hit; video.json says which
+    from apfd.hands.track import HandTrack
+
+    hands = count_calls(monkeypatch, "track_hands")
+    strided = extract(out_dir=tmp_path / "strided", frame_step=2, **kwargs)
+    assert len(hands) == 1 and strided["hands"]["frame_step"] == 2 and meta["hands"]["frame_step"] == 1
+    seen = HandTrack.load(tmp_path / "strided" / "hands.npz").frame_seen
+    assert seen[::2].all() and not seen[1::2].any()
+
 
 @pytest.mark.slow
 def test_refresh_picks_up_inbox_videos_and_commits_only_on_change(prefect_harness, sample_dir, tmp_path,

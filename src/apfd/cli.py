@@ -59,6 +59,11 @@ def sample(out_dir: Annotated[Path, typer.Option("--out", help="folder to write 
               f"({meta.get('n_notes', '?')} notes, offset {meta['midi_to_video_offset_s']:+.3f} s)")
 
 
+FrameStep = Annotated[int, typer.Option("--frame-step", min=1, max=10,
+                                        help="run the hand models on every k-th frame, interpolating "
+                                             "between (faster, less exact: docs/speed.md)")]
+
+
 @app.command()
 @one_line_errors
 def extract(video: Annotated[Path, typer.Argument(help="performance video (top-down view)")],
@@ -69,10 +74,7 @@ def extract(video: Annotated[Path, typer.Argument(help="performance video (top-d
             video_id: Annotated[Optional[str], typer.Option("--video-id", help="id (default: file name)")] = None,
             mode: Annotated[str, typer.Option(help="finger assignment: improved or paper")] = "improved",
             overlay: Annotated[Optional[Path], typer.Option(help="also write an overlay video (mp4) here")] = None,
-            frame_step: Annotated[int, typer.Option("--frame-step", min=1, max=10,
-                                                    help="run the hand models on every k-th frame, "
-                                                         "interpolating between (faster, less exact: "
-                                                         "docs/speed.md)")] = 1,
+            frame_step: FrameStep = 1,
             ) -> None:
     """Assign a finger distribution to every note of one video."""
     from apfd.assign import AssignParams
@@ -143,14 +145,15 @@ def keyboard(source: Annotated[Path, typer.Argument(help="a video or an image")]
 @one_line_errors
 def build(catalog: Annotated[Optional[Path], typer.Option(help="catalog YAML (default: built-in sample)")] = None,
           dataset: Annotated[Optional[Path], typer.Option(help="dataset folder (default: data/apfd)")] = None,
-          mode: Annotated[str, typer.Option(help="finger assignment: improved or paper")] = "improved") -> None:
+          mode: Annotated[str, typer.Option(help="finger assignment: improved or paper")] = "improved",
+          frame_step: FrameStep = 1) -> None:
     """Run the build flow: extract every catalog video, commit the Delta tables once."""
     from apfd.config import configure_prefect
 
     configure_prefect()
     from flows.build_dataset import build_dataset
 
-    _print_summary(build_dataset(catalog=catalog, dataset=dataset, mode=mode))
+    _print_summary(build_dataset(catalog=catalog, dataset=dataset, mode=mode, frame_step=frame_step))
 
 
 def _print_summary(summary: dict) -> None:
@@ -164,14 +167,15 @@ def _print_summary(summary: dict) -> None:
 @one_line_errors
 def refresh(catalog: Annotated[Optional[Path], typer.Option(help="catalog YAML (default: ./catalog.yaml)")] = None,
             inbox: Annotated[Optional[Path], typer.Option(help="inbox folder (default: data/inbox)")] = None,
-            dataset: Annotated[Optional[Path], typer.Option(help="dataset folder (default: data/apfd)")] = None) -> None:
+            dataset: Annotated[Optional[Path], typer.Option(help="dataset folder (default: data/apfd)")] = None,
+            frame_step: FrameStep = 1) -> None:
     """Extract new or changed videos of the catalog and the inbox; one commit, or none."""
     from apfd.config import configure_prefect
 
     configure_prefect()
     from flows.refresh import refresh as run
 
-    _print_summary(run(catalog=catalog, inbox=inbox, dataset=dataset))
+    _print_summary(run(catalog=catalog, inbox=inbox, dataset=dataset, frame_step=frame_step))
 
 
 @app.command()

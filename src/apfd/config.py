@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Literal
 
+from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -29,6 +31,22 @@ class Settings(BaseSettings):
     max_pixels: int = 3840 * 2160  # larger frames (beyond 4K UHD) are refused
     min_free_mb: int = 200  # free disk space required before writing outputs
     seed: int = 0
+    # how a build runs its videos: "threads" (one process; onnxruntime and OpenCV release the GIL)
+    # or "dask" (prefect-dask: the scheduler at dask_address, or a temporary local cluster)
+    task_runner: Literal["threads", "dask"] = "threads"
+    dask_address: str | None = None  # e.g. tcp://host:8786; given alone, it implies task_runner=dask
+    max_workers: int = Field(default=2, ge=1, le=256)  # videos at once (threads, or a temporary Dask cluster's workers)
+
+    @model_validator(mode="after")
+    def _runner_consistent(self) -> "Settings":
+        if self.dask_address is not None:
+            self.dask_address = self.dask_address.strip() or None
+        if self.dask_address and self.task_runner == "threads":
+            if "task_runner" in self.model_fields_set:
+                raise ValueError(f"APFD_DASK_ADDRESS={self.dask_address} needs APFD_TASK_RUNNER=dask, "
+                                 "not threads (unset one of them)")
+            self.task_runner = "dask"
+        return self
 
     @property
     def dataset_dir(self) -> Path:
@@ -60,7 +78,25 @@ class Settings(BaseSettings):
 
 
 def settings() -> Settings:
-    return Settings()
+    """The current ``APFD_*`` settings; a bad value raises ``ConfigError`` with a one-line message."""
+    from pydantic import ValidationError
+
+    from apfd.errors import ConfigError
+
+    try:
+        return Settings()
+    except ValidationError as exc:
+        raise ConfigError(_one_line(exc)) from None
+
+
+def _one_line(exc) -> str:
+    """``APFD_TASK_RUNNER='procs': input should be 'threads' or 'dask'`` (first error only)."""
+    e = exc.errors()[0]
+    field = ".".join(str(p) for p in e.get("loc", ())).upper()
+    msg = e.get("msg", "invalid value").removeprefix("Value error, ")
+    if not field:  # a check across settings: the message names them
+        return f"bad settings: {msg}"
+    return f"bad setting APFD_{field}={e.get('input')!r}: {msg[:1].lower()}{msg[1:]}"
 
 
 def configure_prefect(s: Settings | None = None) -> None:

@@ -21,3 +21,7 @@ class NoKeyboardError(ApfdError):
 
 class ModelError(ApfdError):
     """An ONNX model is missing or does not match its pinned sha256."""
+
+
+class ConfigError(ApfdError):
+    """An ``APFD_*`` setting has a bad value."""
