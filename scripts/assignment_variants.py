@@ -44,7 +44,12 @@ VARIANTS = {
     "all three, half-life 1": AssignParams(mode="improved", window_frames=6, half_life_frames=1.0),
     "all three, window 3 (default)": AssignParams(mode="improved"),
     "paper, window 3": AssignParams(mode="paper"),
+    "all three, window 3, uncalibrated": AssignParams(mode="improved", calibration_scale=1.0),
+    "default + one finger per chord note": AssignParams(mode="improved", chord_exclusive=True),
 }
+
+
+SIGMA_SCALES = (1.0, 0.75, 0.5, 0.35, 0.25)  # calibration_scale: the output Gaussian's width is its temperature
 
 
 def prepared(name: str, seed: int, options: dict, seconds: float):
@@ -85,11 +90,17 @@ def main(seconds: float = 20.0) -> None:
     real = bach()
     if real is not None:
         cases.append(("Bach (real, 193 checked)", *real))
+    calibration: dict[float, dict[str, tuple[float, float, float]]] = {}
     for name, info, notes, kb, track, offset, truth in cases:
         for variant, params in VARIANTS.items():
             a = stages.assign(name, info, notes, kb, track.landmarks, offset, params)
             r = evaluate(pl.from_arrow(a.table).select("pitch", "onset_s", "hand", "finger", "confidence"), truth)
             results.setdefault(variant, {})[name] = r["accuracy"]
+        for scale in SIGMA_SCALES:
+            a = stages.assign(name, info, notes, kb, track.landmarks, offset, AssignParams(calibration_scale=scale))
+            r = evaluate(pl.from_arrow(a.table).select("pitch", "onset_s", "hand", "finger", "confidence"), truth)
+            mean_conf = float(np.nanmean(a.table.column("confidence").to_numpy(zero_copy_only=False)))
+            calibration.setdefault(scale, {})[name] = (r["accuracy"], mean_conf, r["calibration_error"])
         print(f"{name}: {len(notes)} notes", file=sys.stderr)
     names = [c[0] for c in cases]
     print("| variant | " + " | ".join(names) + " | mean |")
@@ -97,7 +108,14 @@ def main(seconds: float = 20.0) -> None:
     for variant, row in results.items():
         vals = [row[n] for n in names]
         print(f"| {variant} | " + " | ".join(f"{v:.3f}" for v in vals) + f" | {np.mean(vals):.3f} |")
-    (ROOT / "data" / "variants" / "report.json").write_text(json.dumps(results, indent=2))
+    print("\nCalibration of the default mode by the output sigma's scale (accuracy / mean confidence / ECE):\n")
+    print("| calibration_scale | " + " | ".join(names) + " | mean ECE |")
+    print("|---|" + "---|" * (len(names) + 1))
+    for scale, row in calibration.items():
+        cells = [f"{row[n][0]:.3f} / {row[n][1]:.2f} / {row[n][2]:.3f}" for n in names]
+        print(f"| {scale:g} | " + " | ".join(cells) + f" | {np.mean([row[n][2] for n in names]):.3f} |")
+    (ROOT / "data" / "variants" / "report.json").write_text(json.dumps(
+        {"accuracy": results, "calibration": {str(k): v for k, v in calibration.items()}}, indent=2))
 
 
 if __name__ == "__main__":

@@ -35,11 +35,14 @@ def test_gaussian_probability_matches_the_paper_formula():
     lm[:, 1, 8, :2] = kb.to_image(np.array([[cx, 0.8]]))[0]  # R2 on the key
     lm[:, 1, 12, :2] = kb.to_image(np.array([[cx + 1.0, 0.8]]))[0]  # R3 one key width away
     one = Notes.from_arrays([0.0], [1.0], [pitch], [80])
-    a = FingerAssigner(lm, kb, 25.0, AssignParams(mode="improved", window_frames=1))
+    a = FingerAssigner(lm, kb, 25.0, AssignParams(mode="improved", window_frames=1, calibration_scale=1.0))
     probs, _, _ = a.distributions(one, 0.0)
     expected = 1.0 / (1.0 + np.exp(-0.5))
     assert probs[0, 6] == pytest.approx(expected, abs=1e-6)
     assert probs[0, 7] == pytest.approx(1 - expected, abs=1e-6)
+    # calibrated (the default): the same Gaussians with sigma x 0.35, i.e. a temperature
+    probs, _, _ = FingerAssigner(lm, kb, 25.0, AssignParams(window_frames=1)).distributions(one, 0.0)
+    assert probs[0, 6] == pytest.approx(1.0 / (1.0 + np.exp(-0.5 / 0.35**2)), abs=1e-6)
 
 
 def test_later_frames_weigh_less():
@@ -83,3 +86,29 @@ def test_piece_confidence_is_product_of_maxima():
     pc, mlc = piece_confidence(np.array([0.5, 0.8, np.nan]))
     assert pc == pytest.approx(0.4)
     assert mlc == pytest.approx(np.log(0.4) / 2)
+
+
+def test_chord_notes_get_different_fingers() -> None:
+    from apfd.assign import chords, exclusive_marginals
+
+    onsets = np.array([0.0, 0.01, 0.02, 1.0, 2.0, 2.005])
+    ok = np.array([True, True, True, True, True, False])
+    groups = chords(onsets, ok, 0.03)
+    assert [list(g) for g in groups] == [[0, 1, 2]]  # note 5 is not measured, note 3 and 4 are alone
+    probs = np.full((6, 10), 0.01)
+    probs[0, 6] = probs[1, 6] = 0.9  # two notes both lean to R2 ...
+    probs[0, 7] = 0.5  # ... the first less surely (its runner-up is R3)
+    probs[2, 8] = 0.9
+    probs /= probs.sum(axis=1, keepdims=True)
+    out = exclusive_marginals(probs, groups)
+    np.testing.assert_allclose(out.sum(axis=1), 1.0)
+    assert out[1].argmax() == 6 and out[0].argmax() == 7 and out[2].argmax() == 8
+    np.testing.assert_array_equal(out[3:], probs[3:])  # notes outside chords untouched
+    # brute force: the marginal of note 0 over injective assignments of the 3-note chord
+    import itertools
+
+    brute = np.zeros(10)
+    for a, b, c in itertools.product(range(10), repeat=3):
+        if len({a, b, c}) == 3:
+            brute[a] += probs[0, a] * probs[1, b] * probs[2, c]
+    np.testing.assert_allclose(out[0], brute / brute.sum())

@@ -28,6 +28,9 @@ TIP_INDEX = (4, 8, 12, 16, 20)
 LOG_FLOOR = -12.0  # log-likelihood floor for the offset search (a fingertip ~5 sigma away)
 
 
+CALIBRATION_SCALE = 0.35
+
+
 @dataclass(frozen=True)
 class AssignParams:
     """Assignment settings. ``mode`` picks the defaults of the three improvements, which can
@@ -42,12 +45,19 @@ class AssignParams:
     stop_at_note_off: bool = True
     sigma_scale: float = 1.0  # sigma = sigma_scale * key width
     depth_sigma: float = 0.15  # fall-off (key lengths) outside a key's depth range
+    #: the output distributions' sigma, as a share of sigma (a temperature; the offset search
+    #: keeps sigma): paper 1.0; improved 0.35, fitted on the synthetic suite (docs/assignment.md)
+    calibration_scale: float | None = None
+    chord_exclusive: bool = False  # notes struck together use different fingers (exact marginals)
+    chord_window_s: float = 0.03  # onsets this close (MIDI time) form one chord
 
     def __post_init__(self) -> None:
         improved = self.mode == "improved"
         for name in ("rectified", "per_key_sigma", "depth_cue"):
             if getattr(self, name) is None:
                 object.__setattr__(self, name, improved)
+        if self.calibration_scale is None:
+            object.__setattr__(self, "calibration_scale", CALIBRATION_SCALE if improved else 1.0)
 
 
 def fingertips(landmarks: np.ndarray) -> np.ndarray:
@@ -115,11 +125,12 @@ class FingerAssigner:
             valid &= frames <= np.maximum(end, start)[:, None]
         return np.clip(frames, 0, max(self.n_frames - 1, 0)), valid
 
-    def log_likelihood(self, targets: KeyTargets, frames: np.ndarray) -> np.ndarray:
-        """[n, W, 10] log Gaussian of each fingertip against each note's key (-inf if unseen)."""
+    def log_likelihood(self, targets: KeyTargets, frames: np.ndarray, scale: float = 1.0) -> np.ndarray:
+        """[n, W, 10] log Gaussian (sigma x ``scale``) of each fingertip against each note's key
+        (-inf if unseen)."""
         x = self.tip_x[frames]  # [n, W, 10]
         mu = targets.centre[:, None, None]
-        sd = targets.sigma[:, None, None]
+        sd = scale * targets.sigma[:, None, None]
         ll = -0.5 * ((x - mu) / sd) ** 2
         if self.params.depth_cue:
             y = self.tip_y[frames]
@@ -133,7 +144,7 @@ class FingerAssigner:
         """Per-note probabilities [n, 10] (NaN rows where nothing was seen), n_frames, status."""
         targets = key_targets(notes.pitch, self.keyboard, self.params)
         frames, valid = self.press_frames(notes, offset)
-        ll = self.log_likelihood(targets, frames)
+        ll = self.log_likelihood(targets, frames, float(self.params.calibration_scale or 1.0))
         seen = np.isfinite(ll).any(axis=2) & valid  # [n, W]
         m = np.where(seen, ll.max(axis=2), 0.0)
         e = np.exp(ll - m[..., None])
@@ -147,6 +158,8 @@ class FingerAssigner:
                           np.where(~in_video, "outside_video",
                                    np.where(total > 0, "ok", "no_hand")))
         probs[status != "ok"] = np.nan
+        if self.params.chord_exclusive:
+            probs = exclusive_marginals(probs, chords(notes.onset, status == "ok", self.params.chord_window_s))
         return probs, seen.sum(axis=1).astype(np.int16), status
 
     def fit(self, notes: Notes, offset: float, targets: KeyTargets | None = None) -> float:
@@ -169,6 +182,55 @@ class FingerAssigner:
 
     def frame_weights(self) -> np.ndarray:
         return 0.5 ** (np.arange(self.params.window_frames) / self.params.half_life_frames)
+
+
+MAX_CHORD = 5  # larger chords (10**k joint states) keep their independent distributions
+
+
+def chords(onsets: np.ndarray, ok: np.ndarray, window_s: float) -> list[np.ndarray]:
+    """Index groups (2..MAX_CHORD notes) of measured notes whose onsets chain within ``window_s``."""
+    idx = np.flatnonzero(ok)
+    idx = idx[np.argsort(onsets[idx], kind="stable")]
+    if len(idx) < 2:
+        return []
+    breaks = np.flatnonzero(np.diff(onsets[idx]) > window_s) + 1
+    return [g for g in np.split(idx, breaks) if 2 <= len(g) <= MAX_CHORD]
+
+
+def exclusive_marginals(probs: np.ndarray, groups: list[np.ndarray]) -> np.ndarray:
+    """Each chord's per-note distributions conditioned on its notes using different fingers.
+
+    The joint over a chord of k notes is the product of their distributions restricted
+    to injective finger assignments; each note gets its exact marginal of that joint.
+    """
+    out = probs.copy()
+    for g in groups:
+        k = len(g)
+        joint = probs[g[0]]
+        for i in g[1:]:
+            joint = np.multiply.outer(joint, probs[i])
+        joint = joint * _distinct(k)
+        total = joint.sum()
+        if not total > 0:
+            continue
+        for j, note in enumerate(g):
+            out[note] = joint.sum(axis=tuple(a for a in range(k) if a != j)) / total
+    return out
+
+
+_DISTINCT: dict[int, np.ndarray] = {}
+
+
+def _distinct(k: int) -> np.ndarray:
+    """bool [10]*k: the fingers of all k notes differ."""
+    if k not in _DISTINCT:
+        grid = np.indices((N_FINGERS,) * k)
+        mask = np.ones((N_FINGERS,) * k, bool)
+        for a in range(k):
+            for b in range(a + 1, k):
+                mask &= grid[a] != grid[b]
+        _DISTINCT[k] = mask
+    return _DISTINCT[k]
 
 
 def piece_confidence(confidence: np.ndarray) -> tuple[float, float]:

@@ -53,6 +53,20 @@ def match(pred: pl.DataFrame, truth: pl.DataFrame, tolerance: float = ONSET_TOLE
     return joined.sort("truth_row")
 
 
+def calibration_error(confidence: np.ndarray, correct: np.ndarray, bins: int = 10) -> float:
+    """Expected calibration error: over equal-width confidence bins, the note-weighted mean
+    gap between the bin's accuracy and its mean confidence (0 = calibrated)."""
+    if len(confidence) == 0:
+        return float("nan")
+    which = np.minimum((np.clip(confidence, 0, 1) * bins).astype(int), bins - 1)
+    gap = 0.0
+    for b in range(bins):
+        sel = which == b
+        if sel.any():
+            gap += sel.sum() * abs(float(correct[sel].mean()) - float(confidence[sel].mean()))
+    return gap / len(confidence)
+
+
 def evaluate(pred: pl.DataFrame, truth: pl.DataFrame) -> dict:
     m = match(pred, truth)
     n = len(m)
@@ -71,6 +85,7 @@ def evaluate(pred: pl.DataFrame, truth: pl.DataFrame) -> dict:
         rows.append({"threshold": th, "precision": precision, "recall": recall, "f1": f1, "notes": k})
     return {
         "truth_notes": n,
+        "calibration_error": calibration_error(conf[has_pred], correct[has_pred]),
         "matched": int(m["pred_row"].is_not_null().sum()),
         "accuracy": float(np.mean(correct)),
         "hand_accuracy": float((m["hand_pred"] == m["hand"]).fill_null(False).mean()),
