@@ -50,6 +50,7 @@ def run_stages(video: Path, midi: Path, out_dir: Path, video_id: str | None = No
     keyboard = timed("keyboard", t.find_keyboard, vid, info, notes, keyboard_frames, seed)
     log.info("%s: keyboard of %d keys from pitch %d", vid, keyboard.n_keys, keyboard.lowest_pitch)
     track = timed("hands", t.track_hands, vid, info, keyboard, frame_step)
+    timings.update(stages.hands_parts(track))
     al = timed("alignment", t.align, vid, info, notes, keyboard, track.landmarks, offset,
                Path(audio) if audio else None, params)
     log.info("%s: offset %.3f s (%s)", vid, al.offset, al.method)

@@ -119,6 +119,11 @@ def assign(video_id: str, info: VideoInfo, notes: Notes, keyboard: KeyboardGeome
     return Assignment(table, pc, mlc)
 
 
+def hands_parts(track) -> dict[str, float]:
+    """The hand stage's wall time by part (``hands.decode`` = waiting for frames), for ``timings_s``."""
+    return {f"hands.{k}": v for k, v in getattr(track, "timings", {}).items()}
+
+
 def hands_summary(landmarks: np.ndarray, frame_step: int = 1) -> dict:
     seen = np.isfinite(landmarks[:, :, 0, 0])  # [frames, 2]
     n = max(len(seen), 1)
@@ -133,19 +138,21 @@ def hands_summary(landmarks: np.ndarray, frame_step: int = 1) -> dict:
 def write_outputs(out_dir: Path, table: pa.Table, meta: VideoMeta, track=None) -> None:
     """Write ``hands.npz`` (the per-frame landmarks, for overlays and review), ``notes.parquet``
     and last ``video.json``, each atomically: a reader never sees a half-written file, and a
-    ``video.json`` always comes with the notes it describes."""
+    ``video.json`` always comes with the notes it describes. The time of the first two is
+    recorded in ``meta.timings_s['writing']``."""
     import pyarrow.parquet as pq
 
+    t0 = time.perf_counter()
     out_dir = Path(out_dir)
     check_free_space(out_dir)
     sink = pa.BufferOutputStream()
     pq.write_table(validate_notes(table), sink, compression="zstd")
     notes_bytes = sink.getvalue().to_pybytes()
-    meta_bytes = (meta.model_dump_json(indent=2) + "\n").encode()
     if track is not None:
         atomic_write_bytes(out_dir / "hands.npz", track.to_bytes())
     atomic_write_bytes(out_dir / "notes.parquet", notes_bytes)
-    atomic_write_bytes(out_dir / "video.json", meta_bytes)
+    meta.timings_s["writing"] = round(time.perf_counter() - t0, 3)
+    atomic_write_bytes(out_dir / "video.json", (meta.model_dump_json(indent=2) + "\n").encode())
 
 
 def build_meta(video_id: str, info: VideoInfo, notes: Notes, keyboard: KeyboardGeometry,
@@ -199,6 +206,7 @@ def extract_video(video: Path, midi: Path, out_dir: Path, *, audio: Path | None 
         keyboard = find_keyboard(info, notes, keyboard_frames, seed)
     with timer("hands"):
         track = track_hands(info, keyboard, progress, frame_step)
+    timer.timings.update(hands_parts(track))
     with timer("alignment"):
         al = align(info, notes, keyboard, track.landmarks, offset, audio, params)
     with timer("assignment"):

@@ -15,6 +15,7 @@ import io
 
 import itertools
 import math
+import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +37,8 @@ class HandTrack:
     landmarks: np.ndarray  # float32 [n_frames, 2, 21, 3]
     scores: np.ndarray  # float32 [n_frames, 2], 0 where unseen
     frame_seen: np.ndarray  # bool [n_frames], frames actually processed
+    #: wall seconds of the tracking loop by part (decode wait, landmarks, palm search); not saved
+    timings: dict[str, float] = field(default_factory=dict)
 
     @classmethod
     def empty(cls, n_frames: int) -> "HandTrack":
@@ -68,7 +71,7 @@ class HandTrack:
         are at most ``max_gap`` frames apart; ``frame_seen`` still marks the
         frames the models saw.
         """
-        out = HandTrack(self.landmarks.copy(), self.scores.copy(), self.frame_seen.copy())
+        out = HandTrack(self.landmarks.copy(), self.scores.copy(), self.frame_seen.copy(), dict(self.timings))
         done = np.flatnonzero(self.frame_seen)
         if len(done) < 2:
             return out
@@ -245,12 +248,20 @@ def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
     owners: list[int | None] = [None, None]  # id of the track each filter follows
     state = _State()
     prev_frame = None
-    for idx, image in frames:
+    clock = {"decode": 0.0, "landmarks": 0.0, "palm": 0.0}
+    source = iter(frames)
+    while True:
+        t0 = time.perf_counter()
+        item = next(source, None)
+        clock["decode"] += time.perf_counter() - t0
+        if item is None:
+            break
+        idx, image = item
         if not 0 <= idx < n_frames:
             continue
         gap = 1 if prev_frame is None else max(1, idx - prev_frame)
         prev_frame = idx
-        step(det, image, idx, keyboard, state, params)
+        step(det, image, idx, keyboard, state, params, clock)
         out.frame_seen[idx] = True
         present = set()
         for t in state.tracks:
@@ -268,15 +279,19 @@ def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
                 owners[s] = None
         if progress is not None:
             progress(idx + 1)
+    out.timings = clock
     return out
 
 
 def step(det: HandDetector, image: np.ndarray, frame: int, keyboard: KeyboardGeometry | None,
-         state: _State, params: TrackerParams) -> None:
-    """Advance the tracks by one frame (updates ``state`` in place)."""
+         state: _State, params: TrackerParams, clock: dict[str, float] | None = None) -> None:
+    """Advance the tracks by one frame (updates ``state`` in place; adds seconds to ``clock``)."""
+    clock = clock if clock is not None else {}
     tracks = state.tracks
     rois: list[Roi] = [roi_from_landmarks(t.hand.landmarks) for t in tracks]
+    t0 = time.perf_counter()
     followed = det.follow(image, rois) if rois else []
+    clock["landmarks"] = clock.get("landmarks", 0.0) + time.perf_counter() - t0
     kept: list[_Track] = []
     for t, h in zip(tracks, followed):
         if h is None:
@@ -294,7 +309,9 @@ def step(det: HandDetector, image: np.ndarray, frame: int, keyboard: KeyboardGeo
             or (wanting and since >= max(state.retry, params.retry_every)))
     if need:
         state.last_detect = frame
+        t0 = time.perf_counter()
         new = _new_tracks(det, image, keyboard, kept, params)
+        clock["palm"] = clock.get("palm", 0.0) + time.perf_counter() - t0
         cap = params.retry_max if missing else params.redetect_every
         state.retry = (params.retry_every if new or lost
                        else min(cap, max(state.retry, params.retry_every) * 2))
