@@ -38,9 +38,10 @@ def decode_fps(video: Path) -> tuple[float, int]:
     return n / (time.perf_counter() - t0), n
 
 
-def run_extract(video: Path, midi: Path, out: Path) -> dict:
+def run_extract(video: Path, midi: Path, out: Path, extra: tuple[str, ...] = ()) -> dict:
     """`apfd extract` in a child process: wall time, peak RSS (wait4), and its video.json."""
-    cmd = [str(ROOT / ".venv" / "bin" / "apfd"), "extract", str(video), "--midi", str(midi), "--out", str(out)]
+    cmd = [str(ROOT / ".venv" / "bin" / "apfd"), "extract", str(video), "--midi", str(midi), "--out", str(out),
+           *extra]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     _, status, usage = os.wait4(proc.pid, 0)
@@ -70,14 +71,32 @@ def synthetic(seconds: float, seed: int) -> tuple[Path, Path]:
     return d / "video.mp4", d / "midi.mid"
 
 
-def bench_video(name: str, video: Path, midi: Path, mp_frames: int) -> dict:
-    print(f"- {name}")
+def landmark_model_ms(frames: int = 200) -> dict[str, float]:
+    """ms of the landmark model alone on one crop and on two crops at once (as tracking runs it,
+    on the model threads): the hand stage's floor at frame step 1 is the two-crop figure."""
+    from apfd.hands.detect import default_runner
+
+    runner = default_runner("landmark")
+    batch = np.random.default_rng(0).random((2, 224, 224, 3), dtype=np.float32)
+    out = {}
+    for name, b in (("one_crop_ms", batch[:1]), ("two_crops_ms", batch)):
+        for _ in range(10):
+            runner(b)
+        t0 = time.perf_counter()
+        for _ in range(frames):
+            runner(b)
+        out[name] = round((time.perf_counter() - t0) / frames * 1e3, 2)
+    return out
+
+
+def bench_video(name: str, video: Path, midi: Path, mp_frames: int, extra: tuple[str, ...] = ()) -> dict:
+    print(f"- {name} {' '.join(extra)}".rstrip())
     dec_fps, n = decode_fps(video)
     with tempfile.TemporaryDirectory() as tmp:
-        r = run_extract(video, midi, Path(tmp))
+        r = run_extract(video, midi, Path(tmp), extra)
     meta = r.pop("video_json")
     duration = meta["n_frames"] / meta["fps"]
-    row = {"video": name, "frames": meta["n_frames"], "duration_s": round(duration, 2),
+    row = {"video": name, "options": " ".join(extra), "frames": meta["n_frames"], "duration_s": round(duration, 2),
            "wall_s": round(r["wall_s"], 2), "fps": round(meta["n_frames"] / r["wall_s"], 1),
            "realtime_factor": round(duration / r["wall_s"], 2), "peak_rss_mb": round(r["peak_rss_mb"]),
            "decode_fps": round(dec_fps, 1), "stages_s": meta["timings_s"],
@@ -139,9 +158,14 @@ def main() -> None:
         print("MediaPipe Hands comparison: on (.venv-mediapipe)")
     else:
         print("MediaPipe Hands comparison: skipped (run `make bench-mediapipe-env` to create .venv-mediapipe)")
+    report["landmark_model"] = floor = landmark_model_ms()
+    print(f"- landmark model alone: {floor['one_crop_ms']} ms for one crop, {floor['two_crops_ms']} ms for two "
+          f"at once ({1e3 / floor['two_crops_ms']:.1f} frames/s with both hands)")
     bach = SHARED / "pianoray-bach"
     if (bach / "video.mp4").is_file():
         report["videos"].append(bench_video("pianoray-bach", bach / "video.mp4", bach / "midi.mid", 10**6))
+        report["videos"].append(bench_video("pianoray-bach", bach / "video.mp4", bach / "midi.mid", 0,
+                                            ("--frame-step", "2")))
     else:
         print(f"Bach video not found under {SHARED}: skipped")
     for mult in (1, 2, 4):
@@ -149,7 +173,21 @@ def main() -> None:
         report["videos"].append(bench_video(f"synthetic-{mult}x", video, midi, 500 if mult == 1 else 0))
     report["dataset"] = bench_dataset()
     (OUT / "report.json").write_text(json.dumps(report, indent=2))
+    print_table(report)
     print(f"wrote {OUT / 'report.json'}")
+
+
+def print_table(report: dict) -> None:
+    print("\n| video | options | frames | wall | frames/s | real time | peak RSS | decode only | MediaPipe Hands "
+          "| vs MediaPipe | hands: landmarks / palm / decode wait |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in report["videos"]:
+        st = r["stages_s"]
+        mp = f"{r['mediapipe_hands_fps']} fps" if r["mediapipe_hands_fps"] else "-"
+        vs = f"{r['speedup_vs_mediapipe']}x" if r["speedup_vs_mediapipe"] else "-"
+        parts = " / ".join(f"{st.get('hands.' + k, 0):.1f} s" for k in ("landmarks", "palm", "decode"))
+        print(f"| {r['video']} | {r['options'] or '-'} | {r['frames']} | {r['wall_s']} s | {r['fps']} | "
+              f"{r['realtime_factor']}x | {r['peak_rss_mb']} MB | {r['decode_fps']} fps | {mp} | {vs} | {parts} |")
 
 
 if __name__ == "__main__":

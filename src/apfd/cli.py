@@ -223,7 +223,8 @@ def evaluate(pred: Annotated[Path, typer.Argument(help="predicted notes.parquet"
         print(json.dumps(result))
         return
     out.print(f"notes: {result['truth_notes']} truth, {result['matched']} matched; "
-              f"accuracy (hand+finger) {result['accuracy']:.3f}, hand {result['hand_accuracy']:.3f}")
+              f"accuracy (hand+finger) {result['accuracy']:.3f}, hand {result['hand_accuracy']:.3f}; "
+              f"calibration error (ECE) {result['calibration_error']:.3f}")
     table = Table("confidence >", "precision", "recall", "F1", "notes")
     for r in result["table"]:
         table.add_row(f"{r['threshold']:g}", f"{r['precision']:.3f}", f"{r['recall']:.3f}", f"{r['f1']:.3f}",
