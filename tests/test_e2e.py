@@ -63,3 +63,30 @@ def test_bach_offset_is_found_from_the_video_alone(bach_run):
     assigner = FingerAssigner(track.landmarks, keyboard, meta.fps, AssignParams())
     found = align.search_offset(assigner, read_midi(bach / "midi.mid"), meta.n_frames / meta.fps)
     assert abs(found.offset - (-6.089)) <= 0.040, found.offset
+
+
+@pytest.mark.slow
+@pytest.mark.shared
+def test_bach_offset_from_audio_the_papers_way(bach_run):
+    """The paper's audio path on real piano audio: ``audio.mp3`` (rendered from the MIDI, so on
+    the MIDI's clock) cut to the video's clock with the hand-set offset; its first loud onset
+    plus the +-1 s refinement by fit must give back that offset within 40 ms."""
+    from apfd import align
+    from apfd.assign import AssignParams, FingerAssigner
+    from apfd.hands.track import HandTrack
+    from apfd.keys import KeyboardGeometry
+    from apfd.midi import read_midi
+
+    bach, out, meta = bach_run
+    sr = 22050
+    y = align.load_audio(bach / "audio.mp3", sr=sr)
+    assert y is not None
+    notes = read_midi(bach / "midi.mid")
+    assert abs(align.first_audio_onset(y, sr=sr) - notes.onset.min()) <= 0.06  # on the MIDI's clock
+    on_video_clock = y[int(round(6.089 * sr)):]  # video_time = midi_time - 6.089
+    onset = align.first_audio_onset(on_video_clock, sr=sr)
+    track = HandTrack.load(out / "hands.npz")
+    keyboard = KeyboardGeometry.from_json(meta.keyboard.model_dump())
+    found = align.align_from_audio(FingerAssigner(track.landmarks, keyboard, meta.fps, AssignParams()), notes, onset)
+    assert found.method == "audio"
+    assert abs(found.offset - (-6.089)) <= 0.040, found.offset
