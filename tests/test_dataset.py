@@ -54,3 +54,37 @@ def test_probs_query_with_polars(tmp_path):
     df = pl.read_delta(str(root / "notes"))
     assert df["probs"].list.len().to_list() == [10, 10, 10]
     assert df.group_by("hand", "finger").len()["len"].to_list() == [3]
+
+
+def test_versions_and_export_after_three_refreshes_from_the_cli(tmp_path):
+    """Three builds that each change something: `apfd versions` lists three named versions with
+    their counts, and `apfd export` of the middle one writes its snapshot and dataset card."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from apfd.cli import app
+
+    root = tmp_path / "apfd"
+    held_rows, held_notes = [], []
+    for i, n in enumerate((3, 2, 4)):
+        held_rows.append(row(f"take-{i}", f"k{i}"))
+        held_notes.append(make_notes(n, video_id=[f"take-{i}"] * n))
+        assert ds.commit_build(root, list(held_rows), list(held_notes), {"flow_run_id": f"r{i}"}) is not None
+    runner = CliRunner()
+    listed = runner.invoke(app, ["versions", "--dataset", str(root), "--json"])
+    assert listed.exit_code == 0, listed.output
+    builds = json.loads(listed.output)
+    assert [(b["n_notes"], b["n_videos"]) for b in builds] == [(3, 1), (5, 2), (9, 3)]
+    names = [b["name"] for b in builds]
+    assert len(set(names)) == 3 and names[1] == names[0] + ".2"
+    shown = runner.invoke(app, ["versions", "--dataset", str(root)])
+    assert all(n in shown.output for n in names)
+
+    out = tmp_path / "export"
+    done = runner.invoke(app, ["export", "--dataset", str(root), "--version", names[1], "--out", str(out)])
+    assert done.exit_code == 0, done.output
+    assert pl.read_parquet(out / "notes.parquet").height == 5
+    assert set(pl.read_parquet(out / "videos.parquet")["video_id"]) == {"take-0", "take-1"}
+    card = (out / "README.md").read_text()
+    assert names[1] in card and "notes: 5" in card and (out / "confidence_histogram.png").stat().st_size > 0
