@@ -46,6 +46,8 @@ VARIANTS = {
     "paper, window 3": AssignParams(mode="paper"),
     "all three, window 3, uncalibrated": AssignParams(mode="improved", calibration_scale=1.0),
     "default + one finger per chord note": AssignParams(mode="improved", chord_exclusive=True),
+    "default, point 1/4 of the way tip -> DIP": AssignParams(mode="improved", dip_blend=0.25),
+    "default, point halfway tip -> DIP": AssignParams(mode="improved", dip_blend=0.5),
 }
 
 

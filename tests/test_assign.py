@@ -112,3 +112,13 @@ def test_chord_notes_get_different_fingers() -> None:
         if len({a, b, c}) == 3:
             brute[a] += probs[0, a] * probs[1, b] * probs[2, c]
     np.testing.assert_allclose(out[0], brute / brute.sum())
+
+
+def test_dip_blend_moves_the_finger_point_towards_the_joint() -> None:
+    from apfd.assign import fingertips
+
+    lm = np.zeros((1, 2, 21, 3))
+    lm[0, 1, 8, :2] = (100.0, 50.0)  # R2 tip
+    lm[0, 1, 7, :2] = (100.0, 70.0)  # R2 DIP
+    assert fingertips(lm)[0, 6].tolist() == [100.0, 50.0]
+    assert fingertips(lm, 0.25)[0, 6].tolist() == [100.0, 55.0]

@@ -23,8 +23,10 @@ from apfd.contract import N_FINGERS, NOTES_SCHEMA
 from apfd.keys import BLACK_LENGTH, KeyboardGeometry, is_black
 from apfd.midi import Notes
 
-#: MediaPipe landmark indices of the five fingertips (thumb .. little finger).
+#: MediaPipe landmark indices of the five fingertips (thumb .. little finger) and of the joint
+#: below each (the thumb's IP joint, the fingers' DIP joints).
 TIP_INDEX = (4, 8, 12, 16, 20)
+DIP_INDEX = (3, 7, 11, 15, 19)
 LOG_FLOOR = -12.0  # log-likelihood floor for the offset search (a fingertip ~5 sigma away)
 
 
@@ -48,6 +50,7 @@ class AssignParams:
     #: the output distributions' sigma, as a share of sigma (a temperature; the offset search
     #: keeps sigma): paper 1.0; improved 0.35, fitted on the synthetic suite (docs/assignment.md)
     calibration_scale: float | None = None
+    dip_blend: float = 0.0  # the finger's point: (1 - b) * tip + b * DIP joint
     chord_exclusive: bool = False  # notes struck together use different fingers (exact marginals)
     chord_window_s: float = 0.03  # onsets this close (MIDI time) form one chord
 
@@ -60,10 +63,13 @@ class AssignParams:
             object.__setattr__(self, "calibration_scale", CALIBRATION_SCALE if improved else 1.0)
 
 
-def fingertips(landmarks: np.ndarray) -> np.ndarray:
-    """[n_frames, 2, 21, >=2] hand landmarks -> [n_frames, 10, 2] fingertips (L1..L5, R1..R5)."""
-    tips = landmarks[:, :, list(TIP_INDEX), :2]
-    return tips.reshape(len(landmarks), N_FINGERS, 2).astype(np.float64)
+def fingertips(landmarks: np.ndarray, dip_blend: float = 0.0) -> np.ndarray:
+    """[n_frames, 2, 21, >=2] hand landmarks -> [n_frames, 10, 2] finger points (L1..L5, R1..R5):
+    the tips, or with ``dip_blend`` > 0 a point between each tip and the joint below it."""
+    tips = landmarks[:, :, list(TIP_INDEX), :2].astype(np.float64)
+    if dip_blend:
+        tips = (1 - dip_blend) * tips + dip_blend * landmarks[:, :, list(DIP_INDEX), :2]
+    return tips.reshape(len(landmarks), N_FINGERS, 2)
 
 
 @dataclass(frozen=True)
@@ -107,7 +113,7 @@ class FingerAssigner:
         self.params = params
         self.fps = float(fps)
         self.keyboard = keyboard
-        tips = fingertips(landmarks)
+        tips = fingertips(landmarks, params.dip_blend)
         self.n_frames = len(tips)
         rect = keyboard.to_rectified(tips)
         self.tip_y = rect[..., 1]
