@@ -60,6 +60,9 @@ def main() -> int:
     os.environ.update(PREFECT_HOME=str(base / "prefect"), PREFECT_LOCAL_STORAGE_PATH=str(base / "results"),
                       PREFECT_RESULTS_PERSIST_BY_DEFAULT="true", PREFECT_SERVER_ANALYTICS_ENABLED="false",
                       PREFECT_LOGGING_LEVEL=os.environ.get("PREFECT_LOGGING_LEVEL", "WARNING"),
+                      # the temporary server stops with this process, and its task-run recorder then
+                      # logs tracebacks for events it can no longer flush (history deleted with `base`)
+                      PREFECT_SERVER_LOGGING_LEVEL="CRITICAL",
                       APFD_HOME=str(base), APFD_DATASET=str(base / "apfd"), APFD_WORK=str(base / "work"),
                       APFD_INBOX=str(base / "inbox"), APFD_CORRECTIONS=str(base / "corrections"))
     for var in ("PREFECT_API_URL", "APFD_CATALOG"):
