@@ -19,7 +19,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,7 +28,10 @@ SHARED = Path(os.environ.get("APFD_SHARED_DATA", ROOT.parent / "shared" / "data"
 
 
 def decode_fps(video: Path) -> tuple[float, int]:
-    cap = cv2.VideoCapture(str(video))
+    """Decode-only frames/s with the pipeline's own reader (one FFmpeg thread, BGR frames)."""
+    from apfd.video import open_capture
+
+    cap = open_capture(video)
     n, t0 = 0, time.perf_counter()
     while cap.grab():
         cap.retrieve()

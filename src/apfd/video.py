@@ -81,6 +81,14 @@ def probe(path: Path) -> VideoInfo:
     return VideoInfo(path=path, fps=fps, n_frames=max(n, 1), width=w, height=h, has_audio=has_audio)
 
 
+def open_capture(path: Path) -> cv2.VideoCapture:
+    """OpenCV's FFmpeg reader with one decoding thread: FFmpeg's default thread pool spends
+    3.5 ms of CPU a Bach frame against 1.9 ms single-threaded, and decoding already runs
+    beside the models (``prefetch``)."""
+    cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG, [cv2.CAP_PROP_N_THREADS, 1])
+    return cap if cap.isOpened() else cv2.VideoCapture(str(path))
+
+
 def iter_frames(path: Path, start: int = 0, stop: int | None = None,
                 step: int = 1) -> Iterator[tuple[int, np.ndarray]]:
     """Yield (frame index, BGR frame) for every ``step``-th frame from ``start`` to ``stop``.
@@ -89,7 +97,7 @@ def iter_frames(path: Path, start: int = 0, stop: int | None = None,
     costs ~60 % of a full read.
     """
     step = max(1, int(step))
-    cap = cv2.VideoCapture(str(path))
+    cap = open_capture(path)
     try:
         if start:
             cap.set(cv2.CAP_PROP_POS_FRAMES, start)
