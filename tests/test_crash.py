@@ -23,6 +23,8 @@ from pathlib import Path
 import polars as pl
 import pytest
 
+from tests.builds import rows_exactly_once, small_catalog
+
 pytestmark = pytest.mark.slow
 
 SAMPLES = (("take-a", 4, 4.0), ("take-b", 0, 5.0), ("take-c", 2, 5.0))  # id, seed, seconds (all have notes)
@@ -52,32 +54,10 @@ def _build(tmp: Path, catalog: Path, dataset: Path, log: Path) -> subprocess.Pop
                                 start_new_session=True)
 
 
-def _rows_exactly_once(dataset: Path, ids: list[str]) -> pl.DataFrame:
-    videos = pl.read_delta(str(dataset / "videos"))
-    notes = pl.read_delta(str(dataset / "notes"))
-    assert sorted(videos["video_id"].to_list()) == sorted(ids)
-    for row in videos.iter_rows(named=True):
-        mine = notes.filter(pl.col("video_id") == row["video_id"])
-        assert row["status"] == "ok", row
-        assert mine.height == row["n_notes"] > 0
-        assert sorted(mine["note_index"].to_list()) == list(range(mine.height))
-    assert notes.height == videos["n_notes"].sum()
-    return notes
-
-
 @pytest.fixture(scope="module")
 def samples(tmp_path_factory) -> tuple[Path, Path]:
-    from apfd.synth.render import RenderOptions
-    from apfd.synth.sample import render_sample
-
     root = tmp_path_factory.mktemp("crash")
-    lines = ["videos:"]
-    for vid, seed, seconds in SAMPLES:
-        render_sample(root / vid, seed=seed, seconds=seconds, options=RenderOptions(width=640, height=360))
-        lines.append(f"  - {{video_id: {vid}, video: {vid}/video.mp4, midi: {vid}/midi.mid}}")
-    catalog = root / "catalog.yaml"
-    catalog.write_text("\n".join(lines) + "\n")
-    return root, catalog
+    return root, small_catalog(root, SAMPLES)
 
 
 def test_killed_build_reruns_from_cache_and_commits_once(samples, tmp_path):
@@ -115,7 +95,7 @@ def test_killed_build_reruns_from_cache_and_commits_once(samples, tmp_path):
     assert again["timings_s"]["hands"] < first_run["timings_s"]["hands"]
     assert {k: v for k, v in again.items() if k != "timings_s"} == {k: v for k, v in first_run.items()
                                                                     if k != "timings_s"}
-    _rows_exactly_once(dataset, [s[0] for s in SAMPLES])
+    rows_exactly_once(dataset, [s[0] for s in SAMPLES])
 
 
 CHILD = textwrap.dedent("""

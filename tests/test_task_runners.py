@@ -10,6 +10,7 @@ import polars as pl
 import pytest
 
 import flows.build_dataset as build_module
+from tests.builds import rows_exactly_once, small_catalog
 
 SAMPLES = (("duo-a", 3, 3.5), ("duo-b", 5, 3.0))  # id, seed, seconds
 
@@ -17,17 +18,7 @@ SAMPLES = (("duo-a", 3, 3.5), ("duo-b", 5, 3.0))  # id, seed, seconds
 @pytest.fixture(scope="module")
 def duo(tmp_path_factory):
     """Two short synthetic performances and a catalog of them."""
-    from apfd.synth.render import RenderOptions
-    from apfd.synth.sample import render_sample
-
-    root = tmp_path_factory.mktemp("duo")
-    lines = ["videos:"]
-    for vid, seed, seconds in SAMPLES:
-        render_sample(root / vid, seed=seed, seconds=seconds, options=RenderOptions(width=640, height=360))
-        lines.append(f"  - {{video_id: {vid}, video: {vid}/video.mp4, midi: {vid}/midi.mid, licence: CC0}}")
-    catalog = root / "catalog.yaml"
-    catalog.write_text("\n".join(lines) + "\n")
-    return catalog
+    return small_catalog(tmp_path_factory.mktemp("duo"), SAMPLES, ", licence: CC0")
 
 
 def record_units(monkeypatch, tmp_path, where):
@@ -46,17 +37,8 @@ def record_units(monkeypatch, tmp_path, where):
     return lambda: log.read_text().split()
 
 
-def rows_exactly_once(root) -> tuple[pl.DataFrame, pl.DataFrame]:
-    videos = pl.read_delta(str(root / "videos")).sort("video_id")
-    notes = pl.read_delta(str(root / "notes")).sort("video_id", "note_index")
-    assert videos["video_id"].to_list() == sorted(v for v, _, _ in SAMPLES)
-    assert videos["status"].to_list() == ["ok", "ok"], videos["reason"].to_list()
-    for row in videos.iter_rows(named=True):
-        mine = notes.filter(pl.col("video_id") == row["video_id"])
-        assert mine.height == row["n_notes"] > 0
-        assert mine["note_index"].to_list() == list(range(mine.height))
-    assert notes.select("video_id", "note_index").is_duplicated().sum() == 0
-    return videos, notes
+def built_rows(root) -> tuple[pl.DataFrame, pl.DataFrame]:
+    return rows_exactly_once(root, [v for v, _, _ in SAMPLES])
 
 
 @pytest.mark.slow
@@ -76,7 +58,7 @@ def test_build_on_a_two_worker_dask_cluster(prefect_harness, duo, tmp_path, monk
     assert summary["committed"] and (summary["n_videos"], summary["n_failed"]) == (2, 0)
     assert sorted(summary["recomputed"]) == ["duo-a", "duo-b"]
     assert len(seen()) == 2 and set(seen()) <= workers, (seen(), workers)  # each video's unit ran on a worker
-    videos, notes = rows_exactly_once(tmp_path / "apfd")
+    videos, notes = built_rows(tmp_path / "apfd")
     assert notes.height == summary["n_notes"] == videos["n_notes"].sum()
 
 
@@ -94,7 +76,7 @@ def test_two_threads_give_the_rows_of_one_at_a_time(prefect_harness, duo, tmp_pa
                 catalog=duo, dataset=root, work=tmp_path / f"work-{n}")
         assert summary["committed"] and summary["n_failed"] == 0
         assert len(seen()) == 2 and len(set(seen())) == n  # 2 videos side by side, or one after the other
-        results[n] = rows_exactly_once(root)
+        results[n] = built_rows(root)
     (v2, n2), (v1, n1) = results[2], results[1]
     assert n2.equals(n1), "parallel and sequential builds gave different notes"
     keep = [c for c in v1.columns if c != "video_json"]  # video.json holds the stages' wall times
