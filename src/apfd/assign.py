@@ -14,6 +14,7 @@ front of the keys' front edge, or behind a key's back end, cannot be pressing it
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Literal
 
 import numpy as np
@@ -224,19 +225,15 @@ def exclusive_marginals(probs: np.ndarray, groups: list[np.ndarray]) -> np.ndarr
     return out
 
 
-_DISTINCT: dict[int, np.ndarray] = {}
-
-
+@lru_cache(maxsize=None)
 def _distinct(k: int) -> np.ndarray:
     """bool [10]*k: the fingers of all k notes differ."""
-    if k not in _DISTINCT:
-        grid = np.indices((N_FINGERS,) * k)
-        mask = np.ones((N_FINGERS,) * k, bool)
-        for a in range(k):
-            for b in range(a + 1, k):
-                mask &= grid[a] != grid[b]
-        _DISTINCT[k] = mask
-    return _DISTINCT[k]
+    grid = np.indices((N_FINGERS,) * k)
+    mask = np.ones((N_FINGERS,) * k, bool)
+    for a in range(k):
+        for b in range(a + 1, k):
+            mask &= grid[a] != grid[b]
+    return mask
 
 
 def piece_confidence(confidence: np.ndarray) -> tuple[float, float]:

@@ -121,7 +121,7 @@ def assign(video_id: str, info: VideoInfo, notes: Notes, keyboard: KeyboardGeome
 
 def hands_parts(track) -> dict[str, float]:
     """The hand stage's wall time by part (``hands.decode`` = waiting for frames), for ``timings_s``."""
-    return {f"hands.{k}": v for k, v in getattr(track, "timings", {}).items()}
+    return {f"hands.{k}": v for k, v in track.timings.items()}
 
 
 def hands_summary(landmarks: np.ndarray, frame_step: int = 1) -> dict:

@@ -125,20 +125,24 @@ def prefetch(items: Iterable[T], depth: int = 4) -> Iterator[T]:
     stop = threading.Event()
     done = object()
 
+    def put(item: object) -> bool:
+        """Hand ``item`` over unless the consumer has left (then never block on a full queue)."""
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
     def produce() -> None:
         try:
             for item in items:
-                while not stop.is_set():
-                    try:
-                        q.put(item, timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
-                if stop.is_set():
+                if not put(item):
                     return
-            q.put(done)
+            put(done)
         except BaseException as exc:  # handed to the consumer
-            q.put(exc)
+            put(exc)
 
     worker = threading.Thread(target=produce, name="apfd-decode", daemon=True)
     worker.start()
@@ -239,7 +243,8 @@ def cheap_sample_indices(n_frames: int, n: int, keyframes: Sequence[int], seed: 
     if not keyframes or decode_cost(targets, keyframes) <= budget:
         return targets
     keys = sorted(keyframes)
-    chosen = {t if t - _keyframe_before(keys, t) <= reach else _keyframe_before(keys, t) for t in targets}
+    before = [_keyframe_before(keys, t) for t in targets]
+    chosen = {t if t - k <= reach else k for t, k in zip(targets, before)}
     for t in targets:
         if len(chosen) >= min(at_least, len(targets)):
             break
