@@ -96,12 +96,15 @@ def build_int8(crops: np.ndarray) -> Path:
     return out
 
 
+PINNED = detect.default_runner  # the process's runners of the pinned models
+
+
 def use(path: Path | None) -> Runner:
-    runner = (detect.default_runner("landmark") if path is None else
+    """Make every new HandDetector use the landmark model at ``path`` (None: the pinned one)."""
+    runner = (PINNED("landmark") if path is None else
               Runner(ort.InferenceSession(str(path), session_options(), providers=["CPUExecutionProvider"]),
                      LANDMARK_OUTPUTS))
-    detect.default_runner = (lambda which, real=detect.default_runner:  # type: ignore[assignment]
-                             runner if which == "landmark" else real(which))
+    detect.default_runner = lambda which: runner if which == "landmark" else PINNED(which)  # type: ignore[assignment]
     return runner
 
 
@@ -120,7 +123,6 @@ def main() -> None:
     for name, path in variants.items():
         if name != "full (float, pinned)" and path is None:
             continue
-        real_default = detect.default_runner
         runner = use(path)
         try:
             dev = [np.abs(runner(crops[i : i + 1])["landmarks"] - reference(crops[i : i + 1])["landmarks"])
@@ -128,14 +130,14 @@ def main() -> None:
             t0 = time.perf_counter()
             track_video(iter(frames), info.n_frames, keyboard)
             loop_ms = (time.perf_counter() - t0) / len(frames) * 1e3
-            out = OUT / "bach" / name.split(" ")[0]
+            out = OUT / "bach" / ("pinned" if path is None else path.stem)  # one folder per model
             t0 = time.perf_counter()
             meta = stages.extract_video(BACH / "video.mp4", BACH / "midi.mid", out)
             wall = time.perf_counter() - t0
             acc = evaluate(load_fingering(out / "notes.parquet"), truth)["accuracy"]
             recall = evaluate_folder(BACH.parent / "piano-hands")["recall_le2"]
         finally:
-            detect.default_runner = real_default
+            use(None)
         print(f"| {name} | {loop_ms:.1f} ms/frame | {np.median(dev):.1f} / {np.percentile(dev, 90):.1f} | "
               f"{wall:.1f} s | {meta.midi_to_video_offset_s:+.3f} s | {acc:.3f} | {recall:.3f} |", flush=True)
 
