@@ -68,7 +68,8 @@ def check_free_space(folder: Path) -> None:
 def find_keyboard(info: VideoInfo, notes: Notes, n_frames: int = 24, seed: int = 0) -> KeyboardGeometry:
     from apfd.keyboard import detect_keyboard_in_video
 
-    return detect_keyboard_in_video(info.path, n_frames=n_frames, seed=seed, pitch_range=notes.pitch_range)
+    return detect_keyboard_in_video(info.path, n_frames=n_frames, seed=seed, pitch_range=notes.pitch_range,
+                                    info=info)
 
 
 def track_hands(info: VideoInfo, keyboard: KeyboardGeometry, progress: Progress | None = None,

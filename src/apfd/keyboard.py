@@ -24,7 +24,7 @@ import numpy as np
 
 from apfd.errors import NoKeyboardError
 from apfd.keys import BLACK_LENGTH, STANDARD_LOWEST, KeyboardGeometry, KeyboardLayout
-from apfd.video import cheap_sample_indices, keyframe_indices, probe, read_frames
+from apfd.video import VideoInfo, cheap_sample_indices, keyframe_indices, probe, read_frames
 
 #: Centres of the five black keys of an octave, white-key units from its C.
 _BLACK_CENTRES = np.array([1.5, 3.5, 6.5, 8.5, 10.5]) * 7.0 / 12.0
@@ -843,10 +843,12 @@ def _looks_like_keys(rect: _Rectified, row: _KeyRow, back: float, front: float) 
 
 
 def detect_keyboard_in_video(path: Path, n_frames: int = 24, seed: int = 0,
-                             pitch_range: tuple[int, int] | None = None) -> KeyboardGeometry:
+                             pitch_range: tuple[int, int] | None = None,
+                             info: VideoInfo | None = None) -> KeyboardGeometry:
     """Detect the keyboard on about ``n_frames`` seeded random frames of a video, chosen
-    near keyframes so that reading them costs little (``cheap_sample_indices``)."""
-    info = probe(Path(path))
+    near keyframes so that reading them costs little (``cheap_sample_indices``); ``info``:
+    the video's probe when the caller has it."""
+    info = info or probe(Path(path))
     keys = keyframe_indices(Path(path), info.fps)
     idx = cheap_sample_indices(info.n_frames, n_frames, keys, seed)
     frames = list(read_frames(Path(path), idx, keys).values())
