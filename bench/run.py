@@ -40,6 +40,24 @@ def decode_fps(video: Path) -> tuple[float, int]:
     return n / (time.perf_counter() - t0), n
 
 
+def decode_cpu_ms(video: Path, frames: int = 800) -> dict[str, float]:
+    """CPU ms a decoded BGR frame: the pipeline's one-thread reader against OpenCV's default
+    (FFmpeg's thread pool), on the first ``frames`` frames."""
+    import cv2
+
+    from apfd.video import open_capture
+
+    out = {}
+    for name, cap in (("one_thread", open_capture(video)), ("ffmpeg_pool", cv2.VideoCapture(str(video)))):
+        n, c0 = 0, time.process_time()
+        while n < frames and cap.grab():
+            cap.retrieve()
+            n += 1
+        cap.release()
+        out[name] = round((time.process_time() - c0) / max(n, 1) * 1e3, 2)
+    return out
+
+
 def run_extract(video: Path, midi: Path, out: Path, extra: tuple[str, ...] = ()) -> dict:
     """`apfd extract` in a child process: wall time, peak RSS (wait4), and its video.json."""
     cmd = [str(ROOT / ".venv" / "bin" / "apfd"), "extract", str(video), "--midi", str(midi), "--out", str(out),
@@ -165,6 +183,9 @@ def main() -> None:
           f"at once ({1e3 / floor['two_crops_ms']:.1f} frames/s with both hands)")
     bach = SHARED / "pianoray-bach"
     if (bach / "video.mp4").is_file():
+        report["decode_cpu_ms"] = cpu = decode_cpu_ms(bach / "video.mp4")
+        print(f"- decoding Bach: {cpu['one_thread']} ms of CPU a frame with one FFmpeg thread, "
+              f"{cpu['ffmpeg_pool']} ms with FFmpeg's thread pool")
         report["videos"].append(bench_video("pianoray-bach", bach / "video.mp4", bach / "midi.mid", 10**6))
         report["videos"].append(bench_video("pianoray-bach", bach / "video.mp4", bach / "midi.mid", 0,
                                             ("--frame-step", "2")))

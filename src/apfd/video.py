@@ -83,7 +83,7 @@ def probe(path: Path) -> VideoInfo:
 
 def open_capture(path: Path) -> cv2.VideoCapture:
     """OpenCV's FFmpeg reader with one decoding thread: FFmpeg's default thread pool spends
-    3.5 ms of CPU a Bach frame against 1.9 ms single-threaded, and decoding already runs
+    3.0-3.5 ms of CPU a Bach frame against 1.9-2.1 ms single-threaded, and decoding already runs
     beside the models (``prefetch``)."""
     cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG, [cv2.CAP_PROP_N_THREADS, 1])
     return cap if cap.isOpened() else cv2.VideoCapture(str(path))
