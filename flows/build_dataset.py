@@ -158,6 +158,7 @@ def build_dataset(catalog: Path | None = None, dataset: Path | None = None, work
     """
     from prefect.context import FlowRunContext
 
+    AssignParams(mode=mode)  # fail the run at once on a bad mode, before any video
     log = get_run_logger()
     s = settings()
     root = Path(dataset) if dataset else s.dataset_dir

@@ -98,3 +98,18 @@ def test_full_disk_is_a_clear_error_and_writes_nothing(tmp_path, monkeypatch):
     with pytest.raises(InputError, match="MB free"):
         check_free_space(tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+def test_unknown_assignment_mode_is_one_line_for_extract_and_build(tmp_path) -> None:
+    from typer.testing import CliRunner
+
+    from apfd.cli import app
+
+    for args in (["extract", str(tmp_path / "v.mp4"), "--midi", str(tmp_path / "m.mid"), "--out",
+                  str(tmp_path / "out"), "--mode", "bogus"],
+                 ["build", "--dataset", str(tmp_path / "apfd"), "--mode", "bogus"]):
+        r = CliRunner().invoke(app, args)
+        assert r.exit_code == 2, r.output
+        lines = [ln for ln in r.output.splitlines() if ln.strip()]
+        assert lines == ["apfd: error: unknown assignment mode 'bogus': use 'improved' or 'paper'"], r.output
+        assert not (tmp_path / "out").exists() and not (tmp_path / "apfd").exists()

@@ -21,6 +21,7 @@ import numpy as np
 import pyarrow as pa
 
 from apfd.contract import N_FINGERS, NOTES_SCHEMA
+from apfd.errors import InputError
 from apfd.keys import BLACK_LENGTH, KeyboardGeometry, is_black
 from apfd.midi import Notes
 
@@ -56,6 +57,8 @@ class AssignParams:
     chord_window_s: float = 0.03  # onsets this close (MIDI time) form one chord
 
     def __post_init__(self) -> None:
+        if self.mode not in ("paper", "improved"):
+            raise InputError(f"unknown assignment mode {self.mode!r}: use 'improved' or 'paper'")
         improved = self.mode == "improved"
         for name in ("rectified", "per_key_sigma", "depth_cue"):
             if getattr(self, name) is None:

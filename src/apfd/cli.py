@@ -80,8 +80,6 @@ def extract(video: Annotated[Path, typer.Argument(help="performance video (top-d
     from apfd.assign import AssignParams
     from apfd.extract import extract_video
 
-    if mode not in ("improved", "paper"):
-        raise typer.BadParameter("mode must be 'improved' or 'paper'")
     columns = (TextColumn("{task.description}"), BarColumn(), TaskProgressColumn(), TimeRemainingColumn())
     with Progress(*columns, console=err, transient=True) as bar:
         tasks: dict[str, int] = {}
@@ -148,8 +146,10 @@ def build(catalog: Annotated[Optional[Path], typer.Option(help="catalog YAML (de
           mode: Annotated[str, typer.Option(help="finger assignment: improved or paper")] = "improved",
           frame_step: FrameStep = 1) -> None:
     """Run the build flow: extract every catalog video, commit the Delta tables once."""
+    from apfd.assign import AssignParams
     from apfd.config import configure_prefect
 
+    AssignParams(mode=mode)  # a bad mode is one line here, not a failed row per video
     configure_prefect()
     from flows.build_dataset import build_dataset
 
