@@ -120,7 +120,8 @@ def bench_video(name: str, video: Path, midi: Path, mp_frames: int, extra: tuple
            "wall_s": round(r["wall_s"], 2), "fps": round(meta["n_frames"] / r["wall_s"], 1),
            "realtime_factor": round(duration / r["wall_s"], 2), "peak_rss_mb": round(r["peak_rss_mb"]),
            "decode_fps": round(dec_fps, 1), "stages_s": meta["timings_s"],
-           "offset_s": meta["midi_to_video_offset_s"], "alignment": meta["alignment_method"]}
+           "offset_s": meta["midi_to_video_offset_s"], "alignment": meta["alignment_method"],
+           "model_frame_share": meta["hands"].get("model_frame_share", 1.0)}
     mp = mediapipe_fps(video, mp_frames) if mp_frames else None
     row["mediapipe_hands_fps"] = round(mp, 1) if mp else None
     row["speedup_vs_mediapipe"] = round(row["fps"] / mp, 2) if mp else None
@@ -188,6 +189,8 @@ def main() -> None:
               f"{cpu['ffmpeg_pool']} ms with FFmpeg's thread pool")
         report["videos"].append(bench_video("pianoray-bach", bach / "video.mp4", bach / "midi.mid", 10**6))
         report["videos"].append(bench_video("pianoray-bach", bach / "video.mp4", bach / "midi.mid", 0,
+                                            ("--track-every", "1")))
+        report["videos"].append(bench_video("pianoray-bach", bach / "video.mp4", bach / "midi.mid", 0,
                                             ("--frame-step", "2")))
     else:
         print(f"Bach video not found under {SHARED}: skipped")
@@ -202,15 +205,16 @@ def main() -> None:
 
 def print_table(report: dict) -> None:
     print("\n| video | options | frames | wall | frames/s | real time | peak RSS | decode only | MediaPipe Hands "
-          "| vs MediaPipe | hands: landmarks / palm / decode wait |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "| vs MediaPipe | model frames | hands: landmarks / palm / decode wait |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in report["videos"]:
         st = r["stages_s"]
         mp = f"{r['mediapipe_hands_fps']} fps" if r["mediapipe_hands_fps"] else "-"
         vs = f"{r['speedup_vs_mediapipe']}x" if r["speedup_vs_mediapipe"] else "-"
         parts = " / ".join(f"{st.get('hands.' + k, 0):.1f} s" for k in ("landmarks", "palm", "decode"))
         print(f"| {r['video']} | {r['options'] or '-'} | {r['frames']} | {r['wall_s']} s | {r['fps']} | "
-              f"{r['realtime_factor']}x | {r['peak_rss_mb']} MB | {r['decode_fps']} fps | {mp} | {vs} | {parts} |")
+              f"{r['realtime_factor']}x | {r['peak_rss_mb']} MB | {r['decode_fps']} fps | {mp} | {vs} | "
+              f"{r['model_frame_share']:.2f} | {parts} |")
 
 
 if __name__ == "__main__":

@@ -55,7 +55,7 @@ def run_stages(video: Path, midi: Path, out_dir: Path, video_id: str | None = No
                Path(audio) if audio else None, params)
     log.info("%s: offset %.3f s (%s)", vid, al.offset, al.method)
     result = timed("assignment", t.assign, vid, info, notes, keyboard, track.landmarks, al.offset, params)
-    meta = stages.build_meta(vid, info, notes, keyboard, al, result, track.landmarks, model_sha256s(),
+    meta = stages.build_meta(vid, info, notes, keyboard, al, result, track, model_sha256s(),
                              timings, params, frame_step)
     t.write_outputs(vid, Path(out_dir), result, meta, track)
     create_markdown_artifact(key=f"video-{vid.lower().replace('_', '-').replace('.', '-')}"[:64],

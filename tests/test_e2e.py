@@ -20,9 +20,25 @@ def test_synthetic_sample_hand_and_finger_accuracy(sample_dir, tmp_path):
     assert abs(meta.midi_to_video_offset_s - truth_meta["midi_to_video_offset_s"]) <= 1.0 / meta.fps + 1e-6
     result = evaluate(load_fingering(tmp_path / "notes.parquet"), load_fingering(sample_dir / "truth.parquet"))
     assert result["accuracy"] >= 0.90, result
+    assert 0.2 < meta.hands["model_frame_share"] < 1.0  # the landmark model skipped frames
     corners = np.array(truth_meta["keyboard"]["corners"])
     width = np.linalg.norm(corners[1] - corners[0])
     assert np.abs(np.array(meta.keyboard.corners) - corners).max() <= 0.01 * width
+
+
+@pytest.mark.slow
+def test_track_every_one_runs_the_landmark_model_on_every_frame(sample_dir, tmp_path):
+    from typer.testing import CliRunner
+
+    from apfd.cli import app
+
+    r = CliRunner().invoke(app, ["extract", str(sample_dir / "video.mp4"), "--midi", str(sample_dir / "midi.mid"),
+                                 "--out", str(tmp_path), "--track-every", "1"])
+    assert r.exit_code == 0, r.output
+    meta = read_video_meta(tmp_path / "video.json")
+    assert meta.hands["model_frame_share"] == 1.0
+    result = evaluate(load_fingering(tmp_path / "notes.parquet"), load_fingering(sample_dir / "truth.parquet"))
+    assert result["accuracy"] >= 0.90, result
 
 
 @pytest.fixture(scope="module")

@@ -41,8 +41,9 @@ def test_bach_tracking_sees_both_hands(shared_data: Path) -> None:
     kb = KeyboardGeometry(np.array([c["top_left"], c["top_right"], c["bottom_right"], c["bottom_left"]], float),
                           KeyboardLayout(kb_meta["lowest_pitch"], kb_meta["n_keys"]))
     track = track_video(iter_frames(d / "video.mp4", 500, 575), 3292, kb)
-    assert track.frame_seen.sum() == 75
-    assert track.both_share() >= 0.95
+    assert 25 <= track.frame_seen[500:575].sum() <= 75  # the tracker's anchors, and the looks between
+    assert not track.frame_seen[:500].any() and not track.frame_seen[575:].any()
     seen = track.seen()
+    assert seen[500:575].all(axis=1).mean() >= 0.95
     both = seen.all(axis=1)
     assert (track.landmarks[both, 0, 0, 0] < track.landmarks[both, 1, 0, 0]).all()

@@ -55,13 +55,24 @@ class ScriptedDetector:
         return [h for h in found if h is not None]
 
     def follow(self, image: np.ndarray, rois: list[Roi]) -> list[Hand | None]:
-        return [self._find(int(image[0]), r) for r in rois]
+        return self.follow_many([(image, r) for r in rois])
+
+    def follow_many(self, crops: list[tuple[np.ndarray, Roi]]) -> list[Hand | None]:
+        return [self._find(int(image[0]), r) for image, r in crops]
 
 
-def run(script: dict, n: int, **kw) -> tuple[HandTrack, ScriptedDetector]:
+#: the tracker's state machine on every frame (anchor_every=1): the tests of identity, search
+#: policy and smoothing below; the tests of the filler between anchors set their own
+EVERY_FRAME = TrackerParams(anchor_every=1)
+
+
+def run(script: dict, n: int, redetect_every: int | None = None, params: TrackerParams | None = None,
+        **kw) -> tuple[HandTrack, ScriptedDetector]:
     det = ScriptedDetector(script)
     frames = ((i, np.array([i])) for i in range(n))
-    return track_video(frames, n, None, det, **kw), det  # type: ignore[arg-type]
+    if params is None:
+        params = EVERY_FRAME if redetect_every is None else TrackerParams(anchor_every=1, redetect_every=redetect_every)
+    return track_video(frames, n, None, det, params=params, **kw), det  # type: ignore[arg-type]
 
 
 def two_hands(i: int, lx: float = 200.0, rx: float = 400.0) -> list[tuple[np.ndarray, float]]:
@@ -130,9 +141,10 @@ def test_single_hand_goes_to_its_slot() -> None:
 def test_skipped_frames_are_not_seen(tmp_path) -> None:
     script = {i: two_hands(0) for i in range(20)}
     det = ScriptedDetector(script)
-    track = track_video(((i, np.array([i])) for i in range(0, 20, 2)), 20, None, det)  # type: ignore[arg-type]
+    track = track_video(((i, np.array([i])) for i in range(0, 20, 2)), 20, None, det,  # type: ignore[arg-type]
+                        params=EVERY_FRAME)
     assert track.frame_seen[::2].all() and not track.frame_seen[1::2].any()
-    assert np.isnan(track.landmarks[1]).all()
+    np.testing.assert_array_equal(track.landmarks[1], track.landmarks[0])  # still hands: filled in
     path = tmp_path / "hands.npz"
     track.save(path)
     back = HandTrack.load(path)
@@ -159,7 +171,7 @@ def test_progress_is_reported() -> None:
 
 
 def test_params_override() -> None:
-    track, det = run({i: two_hands(0) for i in range(12)}, 12, params=TrackerParams(redetect_every=5))
+    track, det = run({i: two_hands(0) for i in range(12)}, 12, params=TrackerParams(anchor_every=1, redetect_every=5))
     assert det.palm_calls == [0, 5, 10]
 
 
@@ -167,7 +179,8 @@ def test_interpolated_fills_skipped_frames_between_seen_ones() -> None:
     n = 12
     script = {i: two_hands(i) if i < 6 else two_hands(i)[:1] for i in range(n)}
     det = ScriptedDetector(script)
-    track = track_video(((i, np.array([i])) for i in range(0, n, 3)), n, None, det)  # type: ignore[arg-type]
+    track = track_video(((i, np.array([i])) for i in range(0, n, 3)), n, None, det,  # type: ignore[arg-type]
+                        params=EVERY_FRAME)
     filled = track.interpolated(3)
     np.testing.assert_array_equal(filled.frame_seen, track.frame_seen)  # still the frames the models saw
     # frames 1, 2 and 4, 5 lie on the lines between the seen frames 0, 3 and 3, 6
@@ -180,3 +193,82 @@ def test_interpolated_fills_skipped_frames_between_seen_ones() -> None:
     assert (filled.scores[1:3] > 0).all()
     # a gap wider than max_gap is not bridged
     assert np.isnan(track.interpolated(2).landmarks[1, 0]).all()
+
+
+class CountingDetector(ScriptedDetector):
+    """Also records which frames the landmark model was run on (follow calls)."""
+
+    def __init__(self, script: dict) -> None:
+        super().__init__(script)
+        self.looked: list[int] = []
+
+    def follow_many(self, crops: list[tuple[np.ndarray, Roi]]) -> list[Hand | None]:
+        self.looked += [int(image[0]) for image, _ in crops]
+        return super().follow_many(crops)
+
+
+def run_anchored(script: dict, n: int, **params) -> tuple[HandTrack, CountingDetector]:
+    det = CountingDetector(script)
+    frames = ((i, np.array([i])) for i in range(n))
+    return track_video(frames, n, None, det, params=TrackerParams(**params)), det  # type: ignore[arg-type]
+
+
+def test_still_hands_are_looked_at_only_on_anchor_frames() -> None:
+    n = 31
+    track, det = run_anchored({i: two_hands(0) for i in range(n)}, n, anchor_every=3)
+    assert np.flatnonzero(track.frame_seen).tolist() == list(range(0, 31, 3))
+    assert sorted(set(det.looked)) == list(range(3, 31, 3))  # frame 0's hands come from the palm search
+    assert track.seen().all()  # the frames between are interpolated ...
+    np.testing.assert_allclose(track.landmarks[:, 0], np.broadcast_to(track.landmarks[0, 0], (n, 21, 3)))
+    assert (track.scores > 0.9).all()
+
+
+def test_a_jump_between_anchors_is_looked_at_not_interpolated() -> None:
+    n = 20
+    # the left hand jumps 60 px right between frames 9 and 10, far over fill_motion's threshold
+    script = {i: [(hand_landmarks((200.0 + (60.0 if i >= 10 else 0.0), 300.0), False), 0.1),
+                  (hand_landmarks((500.0, 300.0), True), 0.9)] for i in range(n)}
+    track, det = run_anchored(script, n, anchor_every=3)
+    assert {10, 11} <= set(np.flatnonzero(track.frame_seen))  # bisected down to the jump
+    assert not {1, 2, 4, 5} & set(np.flatnonzero(track.frame_seen))  # still hands elsewhere
+    x = track.landmarks[:, 0, 0, 0]
+    assert x[9] == pytest.approx(200.0) and x[10] > 240.0  # not 220, the interpolated value
+    assert (x[12:] > 255.0).all()
+
+
+def test_a_hand_leaving_between_anchors_is_gone_from_the_right_frame() -> None:
+    n = 18
+    script = {i: two_hands(0) if i < 8 else two_hands(0)[:1] for i in range(n)}  # right hand gone at 8
+    track, _ = run_anchored(script, n, anchor_every=3)
+    seen = track.seen()
+    assert seen[:, 0].all()
+    assert seen[:8, 1].all() and not seen[8:, 1].any()
+
+
+def test_a_hand_found_at_an_anchor_is_traced_back_to_where_it_came_in() -> None:
+    n = 15
+    script = {i: two_hands(0) if i >= 8 else two_hands(0)[:1] for i in range(n)}  # right hand from 8
+    track, det = run_anchored(script, n, anchor_every=3)
+    assert 9 in det.palm_calls and 8 not in det.palm_calls  # searches happen on anchors only
+    seen = track.seen()
+    assert not seen[:8, 1].any() and seen[8:, 1].all()
+
+
+def test_anchor_every_one_runs_the_model_on_every_frame() -> None:
+    n = 12
+    script = {i: [(hand_landmarks((200.0 + 30.0 * (i % 2), 300.0), False), 0.1)] for i in range(n)}
+    track, det = run_anchored(script, n, anchor_every=1)
+    assert track.frame_seen.all()
+    np.testing.assert_allclose(track.landmarks[:2, 0, 0, 0], [200.0, 200.0 + 30.0 * 0.2], rtol=0.2)
+
+
+def test_a_hand_lost_across_a_gap_is_walked_to_frame_by_frame() -> None:
+    n = 13
+    # the right hand runs 60 px a frame: out of its 3-frame-old region at each anchor, but
+    # inside the region of the frame before
+    script = {i: [(hand_landmarks((100.0, 300.0), False), 0.1),
+                  (hand_landmarks((300.0 + 60.0 * i, 300.0), True), 0.9)] for i in range(n)}
+    track, det = run_anchored(script, n, anchor_every=3)
+    assert track.seen().all()
+    assert track.frame_seen.all()  # every gap was walked
+    assert det.palm_calls == [0]  # and no search was needed

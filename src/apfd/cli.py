@@ -75,10 +75,16 @@ def extract(video: Annotated[Path, typer.Argument(help="performance video (top-d
             mode: Annotated[str, typer.Option(help="finger assignment: improved or paper")] = "improved",
             overlay: Annotated[Optional[Path], typer.Option(help="also write an overlay video (mp4) here")] = None,
             frame_step: FrameStep = 1,
+            track_every: Annotated[Optional[int], typer.Option(
+                "--track-every", min=1, max=10,
+                help="the hand tracker steps on every n-th frame and runs the landmark model between "
+                     "only where a hand moved, came or went (default 3; 1: the model on every frame; "
+                     "docs/speed.md)")] = None,
             ) -> None:
     """Assign a finger distribution to every note of one video."""
     from apfd.assign import AssignParams
     from apfd.extract import extract_video
+    from apfd.hands.track import TrackerParams
 
     columns = (TextColumn("{task.description}"), BarColumn(), TaskProgressColumn(), TimeRemainingColumn())
     with Progress(*columns, console=err, transient=True) as bar:
@@ -90,7 +96,8 @@ def extract(video: Annotated[Path, typer.Argument(help="performance video (top-d
             bar.update(tasks[stage], completed=done)
 
         meta = extract_video(video, midi, out_dir, audio=audio, offset=offset, video_id=video_id,
-                             params=AssignParams(mode=mode), frame_step=frame_step, progress=progress)
+                             params=AssignParams(mode=mode), frame_step=frame_step, progress=progress,
+                             tracker=TrackerParams() if track_every is None else TrackerParams(anchor_every=track_every))
         if overlay is not None:
             from apfd.overlay import render_overlay
 

@@ -73,14 +73,15 @@ def find_keyboard(info: VideoInfo, notes: Notes, n_frames: int = 24, seed: int =
 
 
 def track_hands(info: VideoInfo, keyboard: KeyboardGeometry, progress: Progress | None = None,
-                frame_step: int = 1):
-    """Hand landmarks for every frame (``HandTrack``): the models see every ``frame_step``-th
-    frame, and the frames between are interpolated."""
+                frame_step: int = 1, tracker=None):
+    """Hand landmarks for every frame (``HandTrack``): the tracker sees every ``frame_step``-th
+    frame (and calls the models on the ones its ``TrackerParams`` pick); the frames between
+    are interpolated."""
     from apfd.hands.track import track_video
 
     report = (lambda done: progress("hands", done, info.n_frames)) if progress else None
     frames = prefetch(iter_frames(info.path, step=frame_step))
-    track = track_video(frames, info.n_frames, keyboard, progress=report)
+    track = track_video(frames, info.n_frames, keyboard, progress=report, params=tracker)
     return track.interpolated(frame_step) if frame_step > 1 else track
 
 
@@ -125,11 +126,14 @@ def hands_parts(track) -> dict[str, float]:
     return {f"hands.{k}": v for k, v in track.timings.items()}
 
 
-def hands_summary(landmarks: np.ndarray, frame_step: int = 1) -> dict:
-    seen = np.isfinite(landmarks[:, :, 0, 0])  # [frames, 2]
+def hands_summary(track, frame_step: int = 1) -> dict:
+    """``video.json``'s ``hands``: how often each hand was found, and on what share of the
+    frames the landmark model ran (the rest were interpolated)."""
+    seen = track.seen()  # [frames, 2]
     n = max(len(seen), 1)
     return {
         "frame_step": int(frame_step),
+        "model_frame_share": round(float(track.frame_seen.sum() / n), 4),
         "left_seen_share": round(float(seen[:, 0].sum() / n), 4),
         "right_seen_share": round(float(seen[:, 1].sum() / n), 4),
         "both_seen_share": round(float(seen.all(axis=1).sum() / n), 4),
@@ -157,7 +161,7 @@ def write_outputs(out_dir: Path, table: pa.Table, meta: VideoMeta, track=None) -
 
 
 def build_meta(video_id: str, info: VideoInfo, notes: Notes, keyboard: KeyboardGeometry,
-               al: alignment.Alignment, result: Assignment, landmarks: np.ndarray,
+               al: alignment.Alignment, result: Assignment, track,
                models: dict[str, str], timings: dict[str, float], params: AssignParams,
                frame_step: int = 1) -> VideoMeta:
     return VideoMeta(
@@ -175,7 +179,7 @@ def build_meta(video_id: str, info: VideoInfo, notes: Notes, keyboard: KeyboardG
         mean_log_confidence=result.mean_log_confidence,
         models=models,
         timings_s={k: round(v, 3) for k, v in timings.items()},
-        hands=hands_summary(landmarks, frame_step),
+        hands=hands_summary(track, frame_step),
         assignment=dataclasses.asdict(params),
     )
 
@@ -194,8 +198,9 @@ class _Timer:
 def extract_video(video: Path, midi: Path, out_dir: Path, *, audio: Path | None = None,
                   offset: float | None = None, video_id: str | None = None,
                   params: AssignParams = AssignParams(), keyboard_frames: int = 24, seed: int = 0,
-                  frame_step: int = 1, progress: Progress | None = None) -> VideoMeta:
-    """Run every stage in order and write the two output files."""
+                  frame_step: int = 1, progress: Progress | None = None, tracker=None) -> VideoMeta:
+    """Run every stage in order and write the output files (``tracker``: ``TrackerParams``
+    for experiments; the defaults otherwise)."""
     from apfd.models import model_sha256s
 
     timer = _Timer()
@@ -206,13 +211,13 @@ def extract_video(video: Path, midi: Path, out_dir: Path, *, audio: Path | None 
     with timer("keyboard"):
         keyboard = find_keyboard(info, notes, keyboard_frames, seed)
     with timer("hands"):
-        track = track_hands(info, keyboard, progress, frame_step)
+        track = track_hands(info, keyboard, progress, frame_step, tracker)
     timer.timings.update(hands_parts(track))
     with timer("alignment"):
         al = align(info, notes, keyboard, track.landmarks, offset, audio, params)
     with timer("assignment"):
         result = assign(vid, info, notes, keyboard, track.landmarks, al.offset, params)
-    meta = build_meta(vid, info, notes, keyboard, al, result, track.landmarks, models, timer.timings, params,
+    meta = build_meta(vid, info, notes, keyboard, al, result, track, models, timer.timings, params,
                       frame_step)
     write_outputs(out_dir, result.table, meta, track)
     return meta

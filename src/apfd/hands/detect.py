@@ -309,9 +309,13 @@ class HandDetector:
 
     def follow(self, image_bgr: np.ndarray, rois: Sequence[Roi]) -> list[Hand | None]:
         """One landmark pass per tracked region (same order); None where the hand is gone."""
-        res = self.landmarks(image_bgr, rois)
+        return self.follow_many([(image_bgr, r) for r in rois])
+
+    def follow_many(self, crops: Sequence[tuple[np.ndarray, Roi]]) -> list[Hand | None]:
+        """:meth:`follow` for regions of several images at once, as one batch."""
+        res = self.landmarks.crops(crops)
         return [self._hand(res.landmarks[i], res.presence[i], res.handedness[i])
-                if res.presence[i] >= self.min_presence else None for i in range(len(rois))]
+                if res.presence[i] >= self.min_presence else None for i in range(len(crops))]
 
     def _hand(self, lms: np.ndarray, presence: float, handedness: float) -> Hand:
         if self.landmarks.mirror:

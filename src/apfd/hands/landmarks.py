@@ -93,12 +93,16 @@ class LandmarkModel:
         self.size = size
 
     def __call__(self, image_bgr: np.ndarray, rois: Sequence[Roi]) -> LandmarkResult:
-        n = len(rois)
+        return self.crops([(image_bgr, r) for r in rois])
+
+    def crops(self, crops: Sequence[tuple[np.ndarray, Roi]]) -> LandmarkResult:
+        """Regions of possibly different images, as one batch."""
+        n = len(crops)
         if n == 0:
             return LandmarkResult(np.zeros((0, 21, 3)), np.zeros(0), np.zeros(0))
         batch = np.empty((n, self.size, self.size, 3), np.float32)
         mats = []
-        for i, roi in enumerate(rois):
+        for i, (image_bgr, roi) in enumerate(crops):
             m = crop_matrix(roi, self.size, mirror=self.mirror)
             mats.append(m)
             patch = crop(image_bgr, m, self.size, border=cv2.BORDER_REPLICATE)

@@ -7,6 +7,13 @@ find nothing), and every ``redetect_every`` frames as a check on drift. Hands
 keep their left/right slot: a tracked hand carries a decaying vote of its
 handedness evidence, and slots are assigned jointly with the wrists' x order
 and nearness to where each slot was last seen, so one bad frame cannot swap them.
+
+The tracker itself steps on every ``anchor_every``-th frame (3). Between two such
+anchors the landmark model runs only where interpolation would not do: a hand whose
+wrist or a fingertip moved more than ``fill_motion`` white-key widths, or that came,
+went or changed track, gets the middle frame looked at, and the halves in turn; a
+hand lost across the gap makes the tracker walk the gap frame by frame. On Bach this
+runs the model on half the frames with the same notes (docs/speed.md).
 """
 
 from __future__ import annotations
@@ -146,6 +153,9 @@ class OneEuro:
         return self.x.copy()
 
 
+_TRACK_IDS = itertools.count()
+
+
 @dataclass
 class _Track:
     """One followed hand."""
@@ -154,6 +164,7 @@ class _Track:
     vote: float  # decayed sum of right-hand evidence (> 0: right)
     slot: int = -1
     age: int = 0
+    uid: int = field(default_factory=lambda: next(_TRACK_IDS))
 
     @property
     def wrist_x(self) -> float:
@@ -175,6 +186,11 @@ class TrackerParams:
     same_hand_iou: float = 0.3
     slot_memory: int = 50  # frames a lost slot's last position still counts
     fps: float = 25.0
+    #: the tracker runs on every anchor_every-th frame; a frame between gets the landmark
+    #: model only where a hand's wrist or a fingertip moved more than fill_motion white-key
+    #: widths across the gap, or a hand came, went or changed track (bisecting the gap)
+    anchor_every: int = 3
+    fill_motion: float = 0.25
     #: palm search tiles: the keyboard band alone when known (searches repeat
     #: over frames, so the cheaper set suffices)
     tiles: TilePlan = field(default_factory=lambda: TilePlan(with_keyboard="keyboard"))
@@ -237,63 +253,229 @@ def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
                 params: TrackerParams | None = None) -> HandTrack:
     """Landmarks of the left and right hand in every frame of a video.
 
-    ``frames`` may skip indices (those stay unseen: see :meth:`HandTrack.interpolated`);
+    The tracker (:func:`step`) runs on every ``params.anchor_every``-th frame;
+    the frames between get the landmark model only where a hand moved or came
+    and went (:class:`_Filler`), and are otherwise interpolated. ``frames`` may
+    skip indices (those stay unseen: see :meth:`HandTrack.interpolated`);
     ``params``, when given, overrides ``redetect_every``. ``progress`` gets the
     number of frames of the video passed so far.
     """
     params = params or (TrackerParams() if redetect_every is None else TrackerParams(redetect_every=redetect_every))
     det = detector if detector is not None else HandDetector()
-    out = HandTrack.empty(n_frames)
-    filters = [OneEuro(params.fps), OneEuro(params.fps)]
-    owners: list[int | None] = [None, None]  # id of the track each filter follows
+    raw = _RawTrack(n_frames)
+    filler = _Filler(det, raw, params, _key_width(keyboard))
     state = _State()
-    prev_frame = None
     clock = {"decode": 0.0, "landmarks": 0.0, "palm": 0.0}
+    pending: list[tuple[int, np.ndarray]] = []  # frames since the last anchor
+    last: int | None = None  # the last anchor
     source = iter(frames)
     while True:
         t0 = time.perf_counter()
         item = next(source, None)
         clock["decode"] += time.perf_counter() - t0
-        if item is None:
-            break
-        idx, image = item
-        if not 0 <= idx < n_frames:
+        if item is not None and not 0 <= item[0] < n_frames:
             continue
-        gap = 1 if prev_frame is None else max(1, idx - prev_frame)
-        prev_frame = idx
-        step(det, image, idx, keyboard, state, params, clock)
-        out.frame_seen[idx] = True
-        present = set()
-        for t in state.tracks:
-            lm = t.hand.landmarks
-            f = filters[t.slot]
-            if owners[t.slot] != id(t):
-                f.reset()
-                owners[t.slot] = id(t)
-            size = float(max(np.ptp(lm[:, 0]), np.ptp(lm[:, 1]), 1.0))
-            out.landmarks[idx, t.slot] = f(lm.astype(np.float64), size, gap)
-            out.scores[idx, t.slot] = t.hand.score
-            present.add(t.slot)
-        for s in (LEFT, RIGHT):
-            if s not in present:
-                owners[s] = None
+        if item is not None:
+            pending.append(item)
+            if last is not None and len(pending) < params.anchor_every:
+                continue
+        elif not pending:
+            break
+        idx, image = pending.pop()  # the newest frame is the next anchor; the rest lie between
+        followed = follow(det, image, state, clock)
+        if pending and any(h is None or h.presence < params.fade_presence for h in followed):
+            # a hand was lost or fades across the gap (it moved out of or off-centre in its
+            # region, or left): walk the gap frame by frame, as the tracker does at
+            # anchor_every=1, to keep or place it
+            for f, between in pending:
+                step(det, between, f, keyboard, state, params, clock)
+                raw.record(f, state.tracks)
+            last, pending = pending[-1][0], []
+            followed = follow(det, image, state, clock)
+        step(det, image, idx, keyboard, state, params, clock, followed)
+        raw.record(idx, state.tracks)
+        if last is not None:
+            t0 = time.perf_counter()
+            filler.fill(last, pending, idx)
+            clock["landmarks"] += time.perf_counter() - t0
+        last, pending = idx, []
         if progress is not None:
             progress(idx + 1)
+    out = raw.smoothed(params.fps)
+    filler.interpolate(out)
     out.timings = clock
     return out
 
 
+def _key_width(keyboard: KeyboardGeometry | None) -> float | None:
+    return keyboard.width_px / keyboard.layout.n_white if keyboard is not None else None
+
+
+class _RawTrack:
+    """The models' landmarks per frame and slot before smoothing, and which track they belong to."""
+
+    def __init__(self, n_frames: int) -> None:
+        self.landmarks = np.full((n_frames, 2, 21, 3), np.nan, np.float64)
+        self.scores = np.zeros((n_frames, 2), np.float32)
+        self.owner = np.full((n_frames, 2), -1, np.int64)  # uid of the track, -1 = no hand
+        self.ran = np.zeros((n_frames, 2), bool)  # the model looked for this slot's hand
+
+    def record(self, frame: int, tracks: list[_Track]) -> None:
+        self.ran[frame] = True
+        for t in tracks:
+            self.set(frame, t.slot, t.hand, t.uid)
+
+    def set(self, frame: int, slot: int, hand: Hand, owner: int) -> None:
+        self.landmarks[frame, slot] = hand.landmarks
+        self.scores[frame, slot] = hand.score
+        self.owner[frame, slot] = owner
+
+    def smoothed(self, fps: float) -> HandTrack:
+        """One-Euro smoothing of each slot's model frames in order, restarted when the hand changes."""
+        n = len(self.scores)
+        out = HandTrack.empty(n)
+        out.frame_seen[:] = self.ran.any(axis=1)
+        for s in (LEFT, RIGHT):
+            f = OneEuro(fps)
+            prev_frame, prev_owner = None, -1
+            for i in np.flatnonzero(self.ran[:, s]):
+                owner = int(self.owner[i, s])
+                if owner >= 0:
+                    if owner != prev_owner:
+                        f.reset()
+                    lm = self.landmarks[i, s]
+                    size = float(max(np.ptp(lm[:, 0]), np.ptp(lm[:, 1]), 1.0))
+                    gap = 1 if prev_frame is None else max(1, int(i) - prev_frame)
+                    out.landmarks[i, s] = f(lm, size, gap)
+                    out.scores[i, s] = self.scores[i, s]
+                prev_frame, prev_owner = int(i), owner
+        return out
+
+
+#: Landmarks whose movement decides whether a frame between two model frames needs its own
+#: look: the wrist and the five fingertips (the points the assignment reads).
+_MOTION_POINTS = np.array([0, 4, 8, 12, 16, 20])
+
+
+class _Filler:
+    """Runs the landmark model on the frames between two anchors where interpolation would not do.
+
+    For each hand slot, a gap between two model frames is split at its middle
+    frame (and the halves in turn) while the hand comes or goes across it,
+    changes track, or any of the wrist and fingertips moves more than
+    ``params.fill_motion`` white-key widths (a seventh of the hand's width when
+    no keyboard is known); the remaining gaps are interpolated.
+    """
+
+    def __init__(self, det: HandDetector, raw: _RawTrack, params: TrackerParams,
+                 key_width: float | None) -> None:
+        self.det = det
+        self.raw = raw
+        self.params = params
+        self.key_width = key_width
+        self.gaps: list[tuple[int, int, int]] = []  # (slot, a, b): interpolate between a and b
+
+    def fill(self, a: int, between: list[tuple[int, np.ndarray]], b: int) -> None:
+        """Bisect the gap between anchors ``a`` and ``b`` (``between``: its frames, in order).
+
+        Breadth first: the looks of one level (both halves' middles, both hands) go to the
+        model as one batch, so its calls run side by side on the cores.
+        """
+        level = [(a, between, b, (LEFT, RIGHT))]
+        while level:
+            looks: list[tuple[int, np.ndarray, int, Roi, int]] = []  # frame, image, slot, region, owner
+            deeper = []
+            for lo, frames, hi, slots in level:
+                need = self._judge(lo, hi, slots)
+                if not need or not frames:
+                    continue
+                mid = len(frames) // 2
+                m, image = frames[mid]
+                for s in need:
+                    lm, owner = self._guess(lo, hi, m, s)
+                    looks.append((m, image, s, roi_from_landmarks(lm), owner))
+                deeper += [(lo, frames[:mid], m, need), (m, frames[mid + 1 :], hi, need)]
+            if looks:
+                found = self.det.follow_many([(image, roi) for _, image, _, roi, _ in looks])
+                for (m, _, s, _, owner), hand in zip(looks, found):
+                    self.raw.ran[m, s] = True
+                    if hand is not None:
+                        self.raw.set(m, s, hand, owner)
+            level = deeper
+
+    def _judge(self, a: int, b: int, slots: tuple[int, ...]) -> tuple[int, ...]:
+        """The slots whose hand needs a look between ``a`` and ``b``; the others' gaps are noted
+        for interpolation (where the hand is there at both ends)."""
+        need = []
+        for s in slots:
+            if self._needs_look(a, b, s):
+                need.append(s)
+            elif self.raw.owner[a, s] >= 0 and b - a > 1:
+                self.gaps.append((s, a, b))
+        return tuple(need)
+
+    def _needs_look(self, a: int, b: int, s: int) -> bool:
+        oa, ob = self.raw.owner[a, s], self.raw.owner[b, s]
+        if oa < 0 and ob < 0:
+            return False
+        if oa != ob:
+            return True
+        pa, pb = self.raw.landmarks[a, s, _MOTION_POINTS, :2], self.raw.landmarks[b, s, _MOTION_POINTS, :2]
+        move = float(np.linalg.norm(pb - pa, axis=1).max())
+        return move > self.params.fill_motion * self._scale(pa)
+
+    def _scale(self, points: np.ndarray) -> float:
+        if self.key_width is not None:
+            return self.key_width
+        return float(np.ptp(points[:, 0])) / 7.0 + 1.0  # a hand spans ~7 white keys
+
+    def _guess(self, a: int, b: int, m: int, s: int) -> tuple[np.ndarray, int]:
+        """Where slot ``s``'s hand should be at frame ``m``, and the track it would belong to."""
+        raw = self.raw
+        oa, ob = int(raw.owner[a, s]), int(raw.owner[b, s])
+        if oa >= 0 and oa == ob:
+            w = (m - a) / (b - a)
+            return (1 - w) * raw.landmarks[a, s] + w * raw.landmarks[b, s], oa
+        if oa >= 0 and (ob < 0 or m - a <= b - m):
+            return raw.landmarks[a, s], oa
+        return raw.landmarks[b, s], ob
+
+    def interpolate(self, out: HandTrack) -> None:
+        """Fill the gaps judged smooth, linearly between the smoothed landmarks at their ends."""
+        for s, a, b in self.gaps:
+            w = (np.arange(a + 1, b) - a) / (b - a)
+            w = w.astype(np.float32)[:, None, None]
+            out.landmarks[a + 1 : b, s] = (1 - w) * out.landmarks[a, s] + w * out.landmarks[b, s]
+            out.scores[a + 1 : b, s] = min(out.scores[a, s], out.scores[b, s])
+
+
+def follow(det: HandDetector, image: np.ndarray, state: _State,
+           clock: dict[str, float] | None = None) -> list[Hand | None]:
+    """Each track's hand in ``image``, looked for in the region of its last landmarks."""
+    if not state.tracks:
+        return []
+    t0 = time.perf_counter()
+    found = det.follow(image, [roi_from_landmarks(t.hand.landmarks) for t in state.tracks])
+    if clock is not None:
+        clock["landmarks"] = clock.get("landmarks", 0.0) + time.perf_counter() - t0
+    return found
+
+
 def step(det: HandDetector, image: np.ndarray, frame: int, keyboard: KeyboardGeometry | None,
-         state: _State, params: TrackerParams, clock: dict[str, float] | None = None) -> None:
-    """Advance the tracks by one frame (updates ``state`` in place; adds seconds to ``clock``)."""
+         state: _State, params: TrackerParams, clock: dict[str, float] | None = None,
+         followed: list[Hand | None] | None = None) -> None:
+    """Advance the tracks by one frame (updates ``state`` in place; adds seconds to ``clock``).
+
+    ``followed``: the tracks' hands in this frame when the caller has already looked (:func:`follow`).
+    """
     clock = clock if clock is not None else {}
     tracks = state.tracks
-    rois: list[Roi] = [roi_from_landmarks(t.hand.landmarks) for t in tracks]
-    t0 = time.perf_counter()
-    followed = det.follow(image, rois) if rois else []
-    clock["landmarks"] = clock.get("landmarks", 0.0) + time.perf_counter() - t0
+    if followed is None:
+        followed = follow(det, image, state, clock)
     kept: list[_Track] = []
     for t, h in zip(tracks, followed):
+        if h is None:
+            h = _relocate(det, image, t, clock)
         if h is None:
             continue
         t.hand = h
@@ -322,6 +504,16 @@ def step(det: HandDetector, image: np.ndarray, frame: int, keyboard: KeyboardGeo
         state.last_pos[t.slot] = t.hand.landmarks[0, :2].astype(np.float64)
         state.last_seen[t.slot] = frame
     state.tracks = kept
+
+
+def _relocate(det: HandDetector, image: np.ndarray, track: _Track, clock: dict[str, float]) -> Hand | None:
+    """A lost track's hand looked for again around its last region, re-centred and enlarged
+    (:meth:`HandDetector.hands_from_rois`): a few landmark calls, where a palm search that
+    often misses a dim hand costs 14 palm tiles."""
+    t0 = time.perf_counter()
+    found = det.hands_from_rois(image, [roi_from_landmarks(track.hand.landmarks)])
+    clock["landmarks"] = clock.get("landmarks", 0.0) + time.perf_counter() - t0
+    return found[0] if found else None
 
 
 def _new_tracks(det: HandDetector, image: np.ndarray, keyboard: KeyboardGeometry | None,
