@@ -1,7 +1,8 @@
 """`make bench`: where the time of `apfd extract` goes, measured as ratios in one run.
 
-For each video (the real Bach video when ../shared is present, and synthetic renders of
-1x, 2x and 4x length) it runs `apfd extract` with no offset hint in a fresh process and
+For each video (the real Bach video when ../shared is present — also with `--track-every 1`,
+the landmark model on every frame, and `--frame-step 2` — and synthetic renders of 1x, 2x
+and 4x length) it runs `apfd extract` with no offset hint in a fresh process and
 reports wall time per stage (from video.json), frames/s, the real-time factor and peak
 RSS; in the same run it measures decode-only frames/s on the same file and, when the
 optional MediaPipe 0.10.14 environment exists (`make bench-mediapipe-env`), MediaPipe
