@@ -282,7 +282,10 @@ def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
         elif not pending:
             break
         idx, image = pending.pop()  # the newest frame is the next anchor; the rest lie between
-        followed = follow(det, image, state, clock)
+        # the looks between earlier anchors share the model call of this anchor's tracks
+        looks = filler.plan()
+        followed, found = follow(det, image, state, clock, looks.crops)
+        filler.apply(looks, found)
         if pending and any(h is None or h.presence < params.fade_presence for h in followed):
             # a hand was lost or fades across the gap (it moved out of or off-centre in its
             # region, or left): walk the gap frame by frame, as the tracker does at
@@ -291,16 +294,17 @@ def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
                 step(det, between, f, keyboard, state, params, clock)
                 raw.record(f, state.tracks)
             last, pending = pending[-1][0], []
-            followed = follow(det, image, state, clock)
+            followed, _ = follow(det, image, state, clock)
         step(det, image, idx, keyboard, state, params, clock, followed)
         raw.record(idx, state.tracks)
         if last is not None:
-            t0 = time.perf_counter()
-            filler.fill(last, pending, idx)
-            clock["landmarks"] += time.perf_counter() - t0
+            filler.add(last, pending, idx)
         last, pending = idx, []
         if progress is not None:
             progress(idx + 1)
+    t0 = time.perf_counter()
+    filler.finish()
+    clock["landmarks"] += time.perf_counter() - t0
     out = raw.smoothed(params.fps)
     filler.interpolate(out)
     out.timings = clock
@@ -357,6 +361,16 @@ class _RawTrack:
 _MOTION_POINTS = np.array([0, 4, 8, 12, 16, 20])
 
 
+@dataclass
+class _Looks:
+    """One round of looks between anchors: the crops, whose hand each is for, and the halves
+    that open once they are answered."""
+
+    crops: list[tuple[np.ndarray, Roi]] = field(default_factory=list)
+    targets: list[tuple[int, int, int]] = field(default_factory=list)  # (frame, slot, owner)
+    deeper: list = field(default_factory=list)
+
+
 class _Filler:
     """Runs the landmark model on the frames between two anchors where interpolation would not do.
 
@@ -374,34 +388,45 @@ class _Filler:
         self.params = params
         self.key_width = key_width
         self.gaps: list[tuple[int, int, int]] = []  # (slot, a, b): interpolate between a and b
+        #: open (sub)gaps: (first anchor, the frames between, last anchor, slots to judge)
+        self.todo: list[tuple[int, list[tuple[int, np.ndarray]], int, tuple[int, ...]]] = []
 
-    def fill(self, a: int, between: list[tuple[int, np.ndarray]], b: int) -> None:
-        """Bisect the gap between anchors ``a`` and ``b`` (``between``: its frames, in order).
+    def add(self, a: int, between: list[tuple[int, np.ndarray]], b: int) -> None:
+        """A gap between anchors ``a`` and ``b`` (``between``: its frames, in order) to bisect."""
+        self.todo.append((a, between, b, (LEFT, RIGHT)))
 
-        Breadth first: the looks of one level (both halves' middles, both hands) go to the
-        model as one batch, so its calls run side by side on the cores.
-        """
-        level = [(a, between, b, (LEFT, RIGHT))]
-        while level:
-            looks: list[tuple[int, np.ndarray, int, Roi, int]] = []  # frame, image, slot, region, owner
-            deeper = []
-            for lo, frames, hi, slots in level:
-                need = self._judge(lo, hi, slots)
-                if not need or not frames:
-                    continue
-                mid = len(frames) // 2
-                m, image = frames[mid]
-                for s in need:
-                    lm, owner = self._guess(lo, hi, m, s)
-                    looks.append((m, image, s, roi_from_landmarks(lm), owner))
-                deeper += [(lo, frames[:mid], m, need), (m, frames[mid + 1 :], hi, need)]
-            if looks:
-                found = self.det.follow_many([(image, roi) for _, image, _, roi, _ in looks])
-                for (m, _, s, _, owner), hand in zip(looks, found):
-                    self.raw.ran[m, s] = True
-                    if hand is not None:
-                        self.raw.set(m, s, hand, owner)
-            level = deeper
+    def plan(self) -> _Looks:
+        """The next looks of every gap still open: each gap's middle frame, for its hands that
+        need one. Breadth first, so the looks of all open gaps (and the caller's own) go to the
+        model as one batch and its calls run side by side on the cores."""
+        looks = _Looks()
+        for lo, frames, hi, slots in self.todo:
+            need = self._judge(lo, hi, slots)
+            if not need or not frames:
+                continue
+            mid = len(frames) // 2
+            m, image = frames[mid]
+            for s in need:
+                lm, owner = self._guess(lo, hi, m, s)
+                looks.crops.append((image, roi_from_landmarks(lm)))
+                looks.targets.append((m, s, owner))
+            looks.deeper += [(lo, frames[:mid], m, need), (m, frames[mid + 1 :], hi, need)]
+        self.todo = []
+        return looks
+
+    def apply(self, looks: _Looks, found: list[Hand | None]) -> None:
+        """Record what the looks found; the halves of the looked-at gaps are open next."""
+        for (m, s, owner), hand in zip(looks.targets, found):
+            self.raw.ran[m, s] = True
+            if hand is not None:
+                self.raw.set(m, s, hand, owner)
+        self.todo = looks.deeper
+
+    def finish(self) -> None:
+        """Bisect the gaps still open to the end (after the last anchor)."""
+        while self.todo:
+            looks = self.plan()
+            self.apply(looks, self.det.follow_many(looks.crops) if looks.crops else [])
 
     def _judge(self, a: int, b: int, slots: tuple[int, ...]) -> tuple[int, ...]:
         """The slots whose hand needs a look between ``a`` and ``b``; the others' gaps are noted
@@ -449,16 +474,19 @@ class _Filler:
             out.scores[a + 1 : b, s] = min(out.scores[a, s], out.scores[b, s])
 
 
-def follow(det: HandDetector, image: np.ndarray, state: _State,
-           clock: dict[str, float] | None = None) -> list[Hand | None]:
-    """Each track's hand in ``image``, looked for in the region of its last landmarks."""
-    if not state.tracks:
-        return []
+def follow(det: HandDetector, image: np.ndarray, state: _State, clock: dict[str, float] | None = None,
+           extra: list[tuple[np.ndarray, Roi]] | None = None) -> tuple[list[Hand | None], list[Hand | None]]:
+    """Each track's hand in ``image``, looked for in the region of its last landmarks; and the
+    hands of ``extra`` crops (other frames' regions) answered in the same model call."""
+    extra = extra or []
+    crops = extra + [(image, roi_from_landmarks(t.hand.landmarks)) for t in state.tracks]
+    if not crops:
+        return [], []
     t0 = time.perf_counter()
-    found = det.follow(image, [roi_from_landmarks(t.hand.landmarks) for t in state.tracks])
+    found = det.follow_many(crops)
     if clock is not None:
         clock["landmarks"] = clock.get("landmarks", 0.0) + time.perf_counter() - t0
-    return found
+    return found[len(extra):], found[: len(extra)]
 
 
 def step(det: HandDetector, image: np.ndarray, frame: int, keyboard: KeyboardGeometry | None,
@@ -471,7 +499,7 @@ def step(det: HandDetector, image: np.ndarray, frame: int, keyboard: KeyboardGeo
     clock = clock if clock is not None else {}
     tracks = state.tracks
     if followed is None:
-        followed = follow(det, image, state, clock)
+        followed, _ = follow(det, image, state, clock)
     kept: list[_Track] = []
     for t, h in zip(tracks, followed):
         if h is None:
