@@ -21,6 +21,7 @@ def test_synthetic_sample_hand_and_finger_accuracy(sample_dir, tmp_path):
     result = evaluate(load_fingering(tmp_path / "notes.parquet"), load_fingering(sample_dir / "truth.parquet"))
     assert result["accuracy"] >= 0.90, result
     assert 0.2 < meta.hands["model_frame_share"] < 1.0  # the landmark model skipped frames
+    assert meta.hands["track_every"] == 3 and meta.hands["fill_motion"] == 0.25
     corners = np.array(truth_meta["keyboard"]["corners"])
     width = np.linalg.norm(corners[1] - corners[0])
     assert np.abs(np.array(meta.keyboard.corners) - corners).max() <= 0.01 * width
@@ -36,7 +37,7 @@ def test_track_every_one_runs_the_landmark_model_on_every_frame(sample_dir, tmp_
                                  "--out", str(tmp_path), "--track-every", "1"])
     assert r.exit_code == 0, r.output
     meta = read_video_meta(tmp_path / "video.json")
-    assert meta.hands["model_frame_share"] == 1.0
+    assert meta.hands["model_frame_share"] == 1.0 and meta.hands["track_every"] == 1
     result = evaluate(load_fingering(tmp_path / "notes.parquet"), load_fingering(sample_dir / "truth.parquet"))
     assert result["accuracy"] >= 0.90, result
 

@@ -133,6 +133,7 @@ def hands_summary(track, frame_step: int = 1) -> dict:
     n = max(len(seen), 1)
     return {
         "frame_step": int(frame_step),
+        **track.sampling,
         "model_frame_share": round(float(track.frame_seen.sum() / n), 4),
         "left_seen_share": round(float(seen[:, 0].sum() / n), 4),
         "right_seen_share": round(float(seen[:, 1].sum() / n), 4),

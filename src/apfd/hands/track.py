@@ -46,6 +46,8 @@ class HandTrack:
     frame_seen: np.ndarray  # bool [n_frames], frames actually processed
     #: wall seconds of the tracking loop by part (decode wait, landmarks, palm search); not saved
     timings: dict[str, float] = field(default_factory=dict)
+    #: how the tracker chose the frames the model saw (``track_every``, ``fill_motion``); not saved
+    sampling: dict[str, float] = field(default_factory=dict)
 
     @classmethod
     def empty(cls, n_frames: int) -> "HandTrack":
@@ -78,7 +80,8 @@ class HandTrack:
         are at most ``max_gap`` frames apart; ``frame_seen`` still marks the
         frames the models saw.
         """
-        out = HandTrack(self.landmarks.copy(), self.scores.copy(), self.frame_seen.copy(), dict(self.timings))
+        out = HandTrack(self.landmarks.copy(), self.scores.copy(), self.frame_seen.copy(), dict(self.timings),
+                        dict(self.sampling))
         done = np.flatnonzero(self.frame_seen)
         if len(done) < 2:
             return out
@@ -256,7 +259,8 @@ def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
     The tracker (:func:`step`) runs on every ``params.anchor_every``-th frame;
     the frames between get the landmark model only where a hand moved or came
     and went (:class:`_Filler`), and are otherwise interpolated. ``frames`` may
-    skip indices (those stay unseen: see :meth:`HandTrack.interpolated`);
+    skip indices (the tracker fills those only where it judged a gap smooth;
+    :meth:`HandTrack.interpolated` fills the rest);
     ``params``, when given, overrides ``redetect_every``. ``progress`` gets the
     number of frames of the video passed so far.
     """
@@ -308,6 +312,7 @@ def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
     out = raw.smoothed(params.fps)
     filler.interpolate(out)
     out.timings = clock
+    out.sampling = {"track_every": params.anchor_every, "fill_motion": params.fill_motion}
     return out
 
 
