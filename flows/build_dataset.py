@@ -18,6 +18,7 @@ from apfd.catalog import CatalogEntry, load_catalog, merge_sources, scan_inbox
 from apfd.config import settings
 from apfd.contract import read_notes, read_video_meta
 from apfd.errors import ApfdError
+from apfd.extract import tracker_params
 from apfd.fetch import Downloader, is_url
 from apfd.fingerprint import code_version, file_sha256, fingerprint
 from apfd.models import model_sha256s
@@ -62,10 +63,10 @@ def commit(root: Path, rows: list[dict], tables: list, metadata: dict, n_videos:
 
 
 def extract_key(files: dict[str, Path], entry: CatalogEntry, params: AssignParams,
-                corrections: Path | None, frame_step: int = 1) -> str:
+                corrections: Path | None, frame_step: int = 1, track_every: int | None = None) -> str:
     """What a video's rows depend on (inputs, reviewers' corrections, parameters, models, code)."""
     return fingerprint(files.get("video"), files.get("midi"), files.get("audio"), corrections, entry.offset,
-                       params, frame_step, model_sha256s(), code_version())
+                       params, frame_step, tracker_params(track_every), model_sha256s(), code_version())
 
 
 def corrections_file(video_id: str) -> Path | None:
@@ -106,7 +107,7 @@ def gather_entries(catalog: Path | None, inbox: Path | None, work_dir: Path) -> 
 @task(name="extract-video", task_run_name="extract-video[{entry.video_id}]", cache_policy=NO_CACHE,
       persist_result=False)
 def extract_video(entry: CatalogEntry, work_dir: Path, mode: str, held: tuple[str, str] | None,
-                  corrections: Path | None, frame_step: int = 1) -> dict:
+                  corrections: Path | None, frame_step: int = 1, track_every: int | None = None) -> dict:
     """One video's whole unit of work, submitted to the build's task runner (a thread or a Dask worker).
 
     Fetches the inputs, skips the video when its ``extract_key`` is what the dataset holds, else
@@ -119,7 +120,7 @@ def extract_video(entry: CatalogEntry, work_dir: Path, mode: str, held: tuple[st
     key = None
     try:
         files = fetch_inputs(entry, work_dir / "downloads")
-        key = extract_key(files, entry, AssignParams(mode=mode), corrections, frame_step)
+        key = extract_key(files, entry, AssignParams(mode=mode), corrections, frame_step, track_every)
         if held == (key, "ok"):
             log.info("%s: unchanged since the last commit, not recomputed", entry.video_id)
             return {"row": {"video_id": entry.video_id, "extract_key": key, "status": "ok"},  # kept as is
@@ -128,7 +129,8 @@ def extract_video(entry: CatalogEntry, work_dir: Path, mode: str, held: tuple[st
         # extract flow, not only when this whole task ends: a crash or a failing later stage keeps them
         with transaction(commit_mode=CommitMode.EAGER):
             run_stages(video=files["video"], midi=files["midi"], out_dir=out_dir, video_id=entry.video_id,
-                       audio=files.get("audio"), offset=entry.offset, mode=mode, frame_step=frame_step)
+                       audio=files.get("audio"), offset=entry.offset, mode=mode, frame_step=frame_step,
+                       track_every=track_every)
         table = video_notes(out_dir, corrections)
         meta = read_video_meta(out_dir / "video.json")
         row = ds.video_row(meta, video_id=entry.video_id, extract_key=key,
@@ -148,7 +150,8 @@ def failed_row(entry: CatalogEntry, key: str | None, exc: BaseException) -> dict
 
 @flow(name="build-dataset", flow_run_name="build-dataset", task_runner=FromSettings())
 def build_dataset(catalog: Path | None = None, dataset: Path | None = None, work: Path | None = None,
-                  mode: str = "improved", inbox: Path | None = None, frame_step: int = 1) -> dict:
+                  mode: str = "improved", inbox: Path | None = None, frame_step: int = 1,
+                  track_every: int | None = None) -> dict:
     """Build (or refresh) the dataset; returns its location, version and counts.
 
     Each video is one ``extract-video`` task submitted to the flow's task runner (threads, or
@@ -158,7 +161,8 @@ def build_dataset(catalog: Path | None = None, dataset: Path | None = None, work
     """
     from prefect.context import FlowRunContext
 
-    AssignParams(mode=mode)  # fail the run at once on a bad mode, before any video
+    AssignParams(mode=mode)  # fail the run at once on a bad mode or tracker step, before any video
+    tracker_params(track_every)
     log = get_run_logger()
     s = settings()
     root = Path(dataset) if dataset else s.dataset_dir
@@ -168,7 +172,8 @@ def build_dataset(catalog: Path | None = None, dataset: Path | None = None, work
     ctx = FlowRunContext.get()
     log.info("%d videos on %s", len(entries), describe(ctx.task_runner) if ctx else "?")
     futures = [extract_video.submit(entry, work_dir, mode, held.get(entry.video_id),
-                                    corrections_file(entry.video_id), frame_step) for entry in entries]
+                                    corrections_file(entry.video_id), frame_step, track_every)
+               for entry in entries]
     rows, tables, recomputed = [], [], []
     for entry, future in zip(entries, futures):  # catalog order
         try:

@@ -20,15 +20,16 @@ from tasks import stages as t
 @flow(name="extract", flow_run_name="extract-{video_id}", log_prints=False)
 def extract(video: Path, midi: Path, out_dir: Path, video_id: str | None = None, audio: Path | None = None,
             offset: float | None = None, mode: str = "improved", keyboard_frames: int = 24,
-            seed: int = 0, frame_step: int = 1) -> dict:
+            seed: int = 0, frame_step: int = 1, track_every: int | None = None) -> dict:
     """Extract one video; returns its ``video.json`` as a dict."""
     return run_stages(video, midi, out_dir, video_id=video_id, audio=audio, offset=offset, mode=mode,
-                      keyboard_frames=keyboard_frames, seed=seed, frame_step=frame_step)
+                      keyboard_frames=keyboard_frames, seed=seed, frame_step=frame_step,
+                      track_every=track_every)
 
 
 def run_stages(video: Path, midi: Path, out_dir: Path, video_id: str | None = None, audio: Path | None = None,
                offset: float | None = None, mode: str = "improved", keyboard_frames: int = 24,
-               seed: int = 0, frame_step: int = 1) -> dict:
+               seed: int = 0, frame_step: int = 1, track_every: int | None = None) -> dict:
     """The stage tasks of one video in order, then its outputs and its Markdown artifact.
 
     Runs inside a flow (``extract``) or inside a task (the build's ``extract-video``, where
@@ -37,6 +38,7 @@ def run_stages(video: Path, midi: Path, out_dir: Path, video_id: str | None = No
     log = get_run_logger()
     vid = stages.safe_video_id(video_id, Path(video))
     params = AssignParams(mode=mode)
+    tracker = stages.tracker_params(track_every)
     timings: dict[str, float] = {}
 
     def timed(stage: str, fn, *args):
@@ -49,7 +51,7 @@ def run_stages(video: Path, midi: Path, out_dir: Path, video_id: str | None = No
     log.info("%s: %d frames at %.2f fps, %d notes", vid, info.n_frames, info.fps, len(notes))
     keyboard = timed("keyboard", t.find_keyboard, vid, info, notes, keyboard_frames, seed)
     log.info("%s: keyboard of %d keys from pitch %d", vid, keyboard.n_keys, keyboard.lowest_pitch)
-    track = timed("hands", t.track_hands, vid, info, keyboard, frame_step)
+    track = timed("hands", t.track_hands, vid, info, keyboard, frame_step, tracker)
     timings.update(stages.hands_parts(track))
     al = timed("alignment", t.align, vid, info, notes, keyboard, track.landmarks, offset,
                Path(audio) if audio else None, params)

@@ -22,13 +22,14 @@ DISCOVERED = "apfd.video.discovered"
 
 @flow(name="refresh", flow_run_name="refresh")
 def refresh(catalog: Path | None = None, inbox: Path | None = None, dataset: Path | None = None,
-            work: Path | None = None, mode: str = "improved", frame_step: int = 1) -> dict:
+            work: Path | None = None, mode: str = "improved", frame_step: int = 1,
+            track_every: int | None = None) -> dict:
     s = settings()
     catalog = Path(catalog) if catalog else (s.catalog_file if s.catalog_file.is_file() else None)
     inbox = Path(inbox) if inbox else s.inbox_dir
     inbox.mkdir(parents=True, exist_ok=True)
     return build_dataset(catalog=catalog, dataset=dataset, work=work, mode=mode, inbox=inbox,
-                         frame_step=frame_step)
+                         frame_step=frame_step, track_every=track_every)
 
 
 @flow(name="watch-inbox", flow_run_name="watch-inbox")

@@ -43,7 +43,8 @@ def find_keyboard(video_id: str, info: VideoInfo, notes: Notes, n_frames: int = 
 
 
 @task(name="hands", task_run_name="hands[{video_id}]", cache_policy=_cache("hands"), persist_result=_PERSIST)
-def track_hands(video_id: str, info: VideoInfo, keyboard: KeyboardGeometry, frame_step: int = 1):
+def track_hands(video_id: str, info: VideoInfo, keyboard: KeyboardGeometry, frame_step: int = 1,
+                tracker=None):
     """Hand tracking, with a progress artifact the UI shows while frames are processed."""
     from prefect.artifacts import create_progress_artifact, update_progress_artifact
 
@@ -56,7 +57,7 @@ def track_hands(video_id: str, info: VideoInfo, keyboard: KeyboardGeometry, fram
             last[0] = done
             update_progress_artifact(artifact, 100.0 * done / max(total, 1))
 
-    return stages.track_hands(info, keyboard, progress, frame_step)
+    return stages.track_hands(info, keyboard, progress, frame_step, tracker)
 
 
 @task(name="align", task_run_name="align[{video_id}]", cache_policy=_cache("align"), persist_result=_PERSIST)

@@ -95,6 +95,11 @@ def test_extract_flow_writes_contract_files_and_hits_the_cache_on_rerun(prefect_
     seen = HandTrack.load(tmp_path / "strided" / "hands.npz").frame_seen
     assert not seen[1::2].any() and seen[::2].any()  # the models saw even frames only
 
+    # so is another tracker step (--track-every 1: the landmark model on every frame)
+    every = extract(out_dir=tmp_path / "every", track_every=1, **kwargs)
+    assert len(hands) == 2 and every["hands"]["track_every"] == 1 and every["hands"]["model_frame_share"] == 1.0
+    assert meta["hands"]["track_every"] == 3 and meta["hands"]["model_frame_share"] < 1.0
+
 
 @pytest.mark.slow
 def test_refresh_picks_up_inbox_videos_and_commits_only_on_change(prefect_harness, sample_dir, tmp_path,
@@ -124,3 +129,24 @@ def test_refresh_picks_up_inbox_videos_and_commits_only_on_change(prefect_harnes
     assert len(calls) <= 1  # content-keyed: take-2 reused take-1's hands (0 if an earlier test cached them)
     notes = pl.read_delta(str(root / "notes"))
     assert notes.group_by("video_id").len()["len"].n_unique() == 1
+
+
+def test_extract_key_depends_on_the_tracker_step(tmp_path) -> None:
+    from apfd.assign import AssignParams
+    from apfd.catalog import CatalogEntry
+    from apfd.errors import InputError
+    from flows.build_dataset import extract_key
+
+    video, midi = tmp_path / "v.mp4", tmp_path / "m.mid"
+    video.write_bytes(b"video")
+    midi.write_bytes(b"midi")
+    entry = CatalogEntry(video_id="v", video=str(video), midi=str(midi))
+    files = {"video": video, "midi": midi}
+
+    def key(track_every):
+        return extract_key(files, entry, AssignParams(), None, 1, track_every)
+
+    assert key(None) == key(3)  # the default is every 3rd frame
+    assert key(1) != key(3)
+    with pytest.raises(InputError, match="track_every"):
+        key(0)

@@ -62,6 +62,10 @@ def sample(out_dir: Annotated[Path, typer.Option("--out", help="folder to write 
 FrameStep = Annotated[int, typer.Option("--frame-step", min=1, max=10,
                                         help="run the hand models on every k-th frame, interpolating "
                                              "between (faster, less exact: docs/speed.md)")]
+TrackEvery = Annotated[Optional[int], typer.Option(
+    "--track-every", min=1, max=10,
+    help="the hand tracker steps on every n-th frame and runs the landmark model between only where "
+         "a hand moved, came or went (default 3; 1: the model on every frame; docs/speed.md)")]
 
 
 @app.command()
@@ -75,16 +79,11 @@ def extract(video: Annotated[Path, typer.Argument(help="performance video (top-d
             mode: Annotated[str, typer.Option(help="finger assignment: improved or paper")] = "improved",
             overlay: Annotated[Optional[Path], typer.Option(help="also write an overlay video (mp4) here")] = None,
             frame_step: FrameStep = 1,
-            track_every: Annotated[Optional[int], typer.Option(
-                "--track-every", min=1, max=10,
-                help="the hand tracker steps on every n-th frame and runs the landmark model between "
-                     "only where a hand moved, came or went (default 3; 1: the model on every frame; "
-                     "docs/speed.md)")] = None,
+            track_every: TrackEvery = None,
             ) -> None:
     """Assign a finger distribution to every note of one video."""
     from apfd.assign import AssignParams
-    from apfd.extract import extract_video
-    from apfd.hands.track import TrackerParams
+    from apfd.extract import extract_video, tracker_params
 
     columns = (TextColumn("{task.description}"), BarColumn(), TaskProgressColumn(), TimeRemainingColumn())
     with Progress(*columns, console=err, transient=True) as bar:
@@ -97,7 +96,7 @@ def extract(video: Annotated[Path, typer.Argument(help="performance video (top-d
 
         meta = extract_video(video, midi, out_dir, audio=audio, offset=offset, video_id=video_id,
                              params=AssignParams(mode=mode), frame_step=frame_step, progress=progress,
-                             tracker=TrackerParams() if track_every is None else TrackerParams(anchor_every=track_every))
+                             tracker=tracker_params(track_every))
         if overlay is not None:
             from apfd.overlay import render_overlay
 
@@ -151,7 +150,7 @@ def keyboard(source: Annotated[Path, typer.Argument(help="a video or an image")]
 def build(catalog: Annotated[Optional[Path], typer.Option(help="catalog YAML (default: built-in sample)")] = None,
           dataset: Annotated[Optional[Path], typer.Option(help="dataset folder (default: data/apfd)")] = None,
           mode: Annotated[str, typer.Option(help="finger assignment: improved or paper")] = "improved",
-          frame_step: FrameStep = 1) -> None:
+          frame_step: FrameStep = 1, track_every: TrackEvery = None) -> None:
     """Run the build flow: extract every catalog video, commit the Delta tables once."""
     from apfd.assign import AssignParams
     from apfd.config import configure_prefect
@@ -160,7 +159,8 @@ def build(catalog: Annotated[Optional[Path], typer.Option(help="catalog YAML (de
     configure_prefect()
     from flows.build_dataset import build_dataset
 
-    _print_summary(build_dataset(catalog=catalog, dataset=dataset, mode=mode, frame_step=frame_step))
+    _print_summary(build_dataset(catalog=catalog, dataset=dataset, mode=mode, frame_step=frame_step,
+                                 track_every=track_every))
 
 
 def _print_summary(summary: dict) -> None:
@@ -175,14 +175,15 @@ def _print_summary(summary: dict) -> None:
 def refresh(catalog: Annotated[Optional[Path], typer.Option(help="catalog YAML (default: ./catalog.yaml)")] = None,
             inbox: Annotated[Optional[Path], typer.Option(help="inbox folder (default: data/inbox)")] = None,
             dataset: Annotated[Optional[Path], typer.Option(help="dataset folder (default: data/apfd)")] = None,
-            frame_step: FrameStep = 1) -> None:
+            frame_step: FrameStep = 1, track_every: TrackEvery = None) -> None:
     """Extract new or changed videos of the catalog and the inbox; one commit, or none."""
     from apfd.config import configure_prefect
 
     configure_prefect()
     from flows.refresh import refresh as run
 
-    _print_summary(run(catalog=catalog, inbox=inbox, dataset=dataset, frame_step=frame_step))
+    _print_summary(run(catalog=catalog, inbox=inbox, dataset=dataset, frame_step=frame_step,
+                       track_every=track_every))
 
 
 @app.command()

@@ -72,6 +72,18 @@ def find_keyboard(info: VideoInfo, notes: Notes, n_frames: int = 24, seed: int =
                                     info=info)
 
 
+def tracker_params(track_every: int | None = None):
+    """The tracker's ``TrackerParams``: its defaults, or stepping on every ``track_every``-th
+    frame (``--track-every``; 1 = the landmark model on every frame)."""
+    from apfd.hands.track import TrackerParams
+
+    if track_every is None:
+        return TrackerParams()
+    if not 1 <= int(track_every) <= 10:
+        raise InputError(f"track_every must be 1-10, not {track_every}")
+    return TrackerParams(anchor_every=int(track_every))
+
+
 def track_hands(info: VideoInfo, keyboard: KeyboardGeometry, progress: Progress | None = None,
                 frame_step: int = 1, tracker=None):
     """Hand landmarks for every frame (``HandTrack``): the tracker sees every ``frame_step``-th
