@@ -272,3 +272,76 @@ def test_a_hand_lost_across_a_gap_is_walked_to_frame_by_frame() -> None:
     assert track.seen().all()
     assert track.frame_seen.all()  # every gap was walked
     assert det.palm_calls == [0]  # and no search was needed
+
+
+class EnlargingDetector(ScriptedDetector):
+    """Relocation also tries a 1.6x region, as HandDetector.hands_from_rois's retries do."""
+
+    def hands_from_rois(self, image: np.ndarray, rois: list[Roi]) -> list[Hand]:
+        frame = int(image[0])
+        found = [self._find(frame, r) or self._find(frame, Roi(r.cx, r.cy, r.size * 1.6, r.angle)) for r in rois]
+        return [h for h in found if h is not None]
+
+
+class NearestDetector(ScriptedDetector):
+    """A region shows the hand whose wrist is nearest its centre (close hands share regions)."""
+
+    def _find(self, frame: int, roi: Roi) -> Hand | None:
+        near = [(math.hypot(lm[0, 0] - roi.cx, lm[0, 1] - roi.cy), lm, hd) for lm, hd in self.script.get(frame, [])]
+        near = [c for c in near if c[0] < roi.size / 2]
+        return self._hand(*min(near, key=lambda c: c[0])[1:]) if near else None
+
+
+@pytest.mark.parametrize("anchor_every", [1, 3])
+def test_a_relocated_track_does_not_take_the_other_hand(anchor_every: int) -> None:
+    n = 30
+    left, right = hand_landmarks((200.0, 300.0), False), hand_landmarks((300.0, 300.0), True)
+    script = {i: [(left, 0.1), (right, 0.9)] if i < 10 else [(right, 0.9)] for i in range(n)}  # left leaves
+    det = EnlargingDetector(script)
+    track = track_video(((i, np.array([i])) for i in range(n)), n, None, det,  # type: ignore[arg-type]
+                        params=TrackerParams(anchor_every=anchor_every))
+    seen = track.seen()
+    assert not seen[10:, 0].any()  # the right hand is never put in the left slot ...
+    assert seen[:, 1].all()  # ... nor lost from its own
+
+
+def test_a_hand_leaving_does_not_leave_the_other_in_both_slots() -> None:
+    n = 18
+    left, right = hand_landmarks((200.0, 300.0), False), hand_landmarks((272.0, 300.0), True)
+    script = {i: [(left, 0.1), (right, 0.9)] if i < 10 else [(left, 0.1)] for i in range(n)}  # right leaves
+    tracks = []
+    for anchor_every in (1, 3):
+        det = NearestDetector(script)
+        tracks.append(track_video(((i, np.array([i])) for i in range(n)), n, None, det,  # type: ignore[arg-type]
+                                  params=TrackerParams(anchor_every=anchor_every)))
+    every, anchored = (t.seen() for t in tracks)
+    np.testing.assert_array_equal(anchored, every)
+    assert not anchored[10:, 1].any() and anchored[:, 0].all()
+
+
+def test_a_hand_dim_all_along_is_not_walked_at_every_anchor() -> None:
+    class Dim(CountingDetector):
+        def _hand(self, lm: np.ndarray, hd: float) -> Hand:
+            h = super()._hand(lm, hd)
+            return Hand(h.label, h.score, h.box, h.landmarks, h.handedness, 0.7 if hd < 0.5 else 0.95)
+
+    n = 60
+    crops = []
+    for anchor_every in (1, 3):
+        det = Dim({i: two_hands(0) for i in range(n)})
+        track = track_video(((i, np.array([i])) for i in range(n)), n, None, det,  # type: ignore[arg-type]
+                            params=TrackerParams(anchor_every=anchor_every))
+        assert track.seen().all()
+        crops.append(len(det.looked))
+    assert crops[1] < 0.5 * crops[0]
+
+
+def test_a_look_that_misses_a_steady_hand_is_interpolated_over() -> None:
+    n = 16
+    # the left hand moves 10 px a frame (so the frames between anchors are looked at), and the
+    # model misses it at frame 11 although its track holds it at the anchors 9 and 12
+    script = {i: [(hand_landmarks((200.0 + 10.0 * i, 300.0), False), 0.1)] if i != 11 else [] for i in range(n)}
+    track, det = run_anchored(script, n, anchor_every=3)
+    assert 11 in det.looked and track.seen()[:, 0].all()
+    assert track.landmarks[11, 0, 0, 0] == pytest.approx(track.landmarks[9, 0, 0, 0] + 2 / 3 * (
+        track.landmarks[12, 0, 0, 0] - track.landmarks[9, 0, 0, 0]))

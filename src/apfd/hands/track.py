@@ -31,7 +31,7 @@ import numpy as np
 
 from apfd.errors import InputError
 from apfd.hands.detect import Hand, HandDetector, TilePlan, iou_matrix, right_score
-from apfd.hands.roi import Roi, roi_from_landmarks
+from apfd.hands.roi import Roi, box_from_landmarks, roi_from_landmarks
 from apfd.keys import KeyboardGeometry
 
 LEFT, RIGHT = 0, 1
@@ -290,10 +290,7 @@ def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
         looks = filler.plan()
         followed, found = follow(det, image, state, clock, looks.crops)
         filler.apply(looks, found)
-        if pending and any(h is None or h.presence < params.fade_presence for h in followed):
-            # a hand was lost or fades across the gap (it moved out of or off-centre in its
-            # region, or left): walk the gap frame by frame, as the tracker does at
-            # anchor_every=1, to keep or place it
+        if pending and _must_walk(state.tracks, followed, params):
             for f, between in pending:
                 step(det, between, f, keyboard, state, params, clock)
                 raw.record(f, state.tracks)
@@ -314,6 +311,17 @@ def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
     out.timings = clock
     out.sampling = {"track_every": params.anchor_every, "fill_motion": params.fill_motion}
     return out
+
+
+def _must_walk(tracks: list[_Track], followed: list[Hand | None], params: TrackerParams) -> bool:
+    """Whether the gap before an anchor must be walked frame by frame, as the tracker does at
+    anchor_every=1: a hand was lost across it, began to fade, or two tracks' regions now hold
+    the same hand (it moved out of or off-centre in its region, or left)."""
+    for t, h in zip(tracks, followed):
+        if h is None or h.presence < params.fade_presence <= t.hand.presence:
+            return True
+    found = [h for h in followed if h is not None]
+    return len(found) == 2 and _same_hand(found[0], found[1], params.same_hand_iou)
 
 
 def _key_width(keyboard: KeyboardGeometry | None) -> float | None:
@@ -372,8 +380,10 @@ class _Looks:
     that open once they are answered."""
 
     crops: list[tuple[np.ndarray, Roi]] = field(default_factory=list)
-    targets: list[tuple[int, int, int]] = field(default_factory=list)  # (frame, slot, owner)
-    deeper: list = field(default_factory=list)
+    #: (frame, slot, owner, gap index, whether the hand has that owner at both ends of the gap)
+    targets: list[tuple[int, int, int, int, bool]] = field(default_factory=list)
+    #: the looked-at gaps: (first anchor, frames between, index of the middle one, last anchor, slots)
+    gaps: list = field(default_factory=list)
 
 
 class _Filler:
@@ -393,6 +403,7 @@ class _Filler:
         self.params = params
         self.key_width = key_width
         self.gaps: list[tuple[int, int, int]] = []  # (slot, a, b): interpolate between a and b
+        self.det_box_margin = float(getattr(det, "box_margin", 0.05))
         #: open (sub)gaps: (first anchor, the frames between, last anchor, slots to judge)
         self.todo: list[tuple[int, list[tuple[int, np.ndarray]], int, tuple[int, ...]]] = []
 
@@ -413,19 +424,58 @@ class _Filler:
             m, image = frames[mid]
             for s in need:
                 lm, owner = self._guess(lo, hi, m, s)
+                steady = owner >= 0 and self.raw.owner[lo, s] == self.raw.owner[hi, s]
                 looks.crops.append((image, roi_from_landmarks(lm)))
-                looks.targets.append((m, s, owner))
-            looks.deeper += [(lo, frames[:mid], m, need), (m, frames[mid + 1 :], hi, need)]
+                looks.targets.append((m, s, owner, len(looks.gaps), steady))
+            looks.gaps.append((lo, frames, mid, hi, need))
         self.todo = []
         return looks
 
     def apply(self, looks: _Looks, found: list[Hand | None]) -> None:
-        """Record what the looks found; the halves of the looked-at gaps are open next."""
-        for (m, s, owner), hand in zip(looks.targets, found):
-            self.raw.ran[m, s] = True
+        """Record what the looks found; the halves of the looked-at gaps are open next.
+
+        A look that finds the hand the other slot holds in that frame found nothing. A look
+        that misses a hand its track holds at both ends of the gap is taken for a miss of the
+        model, not an absence: that hand's gap is interpolated instead of split further.
+        """
+        found = self._without_other_slots(looks, found)
+        dropped: set[tuple[int, int]] = set()  # (gap index, slot)
+        for (m, s, owner, g, steady), hand in zip(looks.targets, found):
             if hand is not None:
+                self.raw.ran[m, s] = True
                 self.raw.set(m, s, hand, owner)
-        self.todo = looks.deeper
+            elif steady:
+                lo, _, _, hi, _ = looks.gaps[g]
+                self.gaps.append((s, lo, hi))
+                dropped.add((g, s))
+            else:
+                self.raw.ran[m, s] = True
+        for g, (lo, frames, mid, hi, need) in enumerate(looks.gaps):
+            slots = tuple(s for s in need if (g, s) not in dropped)
+            if slots:
+                m = frames[mid][0]
+                self.todo += [(lo, frames[:mid], m, slots), (m, frames[mid + 1 :], hi, slots)]
+
+    def _without_other_slots(self, looks: _Looks, found: list[Hand | None]) -> list[Hand | None]:
+        """``found`` with None where a look's hand is the one the other slot holds in that frame
+        (from an anchor, or a better-scored look of the same batch)."""
+        found = list(found)
+        by_frame: dict[tuple[int, int], int] = {(m, s): i for i, (m, s, *_rest) in enumerate(looks.targets)}
+        iou = self.params.same_hand_iou
+        for i, (m, s, *_rest) in enumerate(looks.targets):
+            hand = found[i]
+            if hand is None:
+                continue
+            j = by_frame.get((m, 1 - s))
+            if j is not None and found[j] is not None:
+                if _same_hand(hand, found[j], iou) and (hand.score, -i) < (found[j].score, -j):
+                    found[i] = None
+            elif j is None and self.raw.owner[m, 1 - s] >= 0:
+                lm = self.raw.landmarks[m, 1 - s]
+                other = Hand("", 1.0, box_from_landmarks(lm, self.det_box_margin), lm.astype(np.float32), 0.5, 1.0)
+                if _same_hand(hand, other, iou):
+                    found[i] = None
+        return found
 
     def finish(self) -> None:
         """Bisect the gaps still open to the end (after the last anchor)."""
@@ -506,16 +556,24 @@ def step(det: HandDetector, image: np.ndarray, frame: int, keyboard: KeyboardGeo
     if followed is None:
         followed, _ = follow(det, image, state, clock)
     kept: list[_Track] = []
+    unfollowed: list[_Track] = []
     for t, h in zip(tracks, followed):
         if h is None:
-            h = _relocate(det, image, t, clock)
-        if h is None:
+            unfollowed.append(t)
             continue
         t.hand = h
         t.vote = params.vote_decay * t.vote + _evidence(h)
         t.age += 1
         if not any(_same_hand(k.hand, h, params.same_hand_iou) for k in kept):
             kept.append(t)
+    for t in unfollowed:  # after every followed hand, so a relocated one cannot take another's
+        h = _relocate(det, image, t, clock)
+        if h is None or any(_same_hand(k.hand, h, params.same_hand_iou) for k in kept):
+            continue
+        t.hand = h
+        t.vote = params.vote_decay * t.vote + _evidence(h)
+        t.age += 1
+        kept.append(t)
     since = frame - state.last_detect
     lost = len(kept) < len(tracks)
     missing = len(kept) < 2
