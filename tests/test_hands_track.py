@@ -215,9 +215,13 @@ def run_anchored(script: dict, n: int, **params) -> tuple[HandTrack, CountingDet
 
 def test_still_hands_are_looked_at_only_on_anchor_frames() -> None:
     n = 31
-    track, det = run_anchored({i: two_hands(0) for i in range(n)}, n, anchor_every=3)
+    track, det = run_anchored({i: two_hands(0) for i in range(n)}, n, anchor_every=3, stretch=1)
     assert np.flatnonzero(track.frame_seen).tolist() == list(range(0, 31, 3))
     assert sorted(set(det.looked)) == list(range(3, 31, 3))  # frame 0's hands come from the palm search
+    # with the default stretch the anchors spread out to every 6th frame while nothing moves
+    stretched, _ = run_anchored({i: two_hands(0) for i in range(n)}, n, anchor_every=3)
+    assert np.flatnonzero(stretched.frame_seen).tolist() == [0, 3, 9, 15, 21, 27, 30]
+    np.testing.assert_allclose(stretched.landmarks, track.landmarks, atol=1e-4)
     assert track.seen().all()  # the frames between are interpolated ...
     np.testing.assert_allclose(track.landmarks[:, 0], np.broadcast_to(track.landmarks[0, 0], (n, 21, 3)))
     assert (track.scores > 0.9).all()
@@ -345,3 +349,15 @@ def test_a_look_that_misses_a_steady_hand_is_interpolated_over() -> None:
     assert 11 in det.looked and track.seen()[:, 0].all()
     assert track.landmarks[11, 0, 0, 0] == pytest.approx(track.landmarks[9, 0, 0, 0] + 2 / 3 * (
         track.landmarks[12, 0, 0, 0] - track.landmarks[9, 0, 0, 0]))
+
+
+def test_anchors_close_up_again_when_a_hand_moves() -> None:
+    n = 40
+    # still hands, then the left one moves 10 px a frame from frame 20 on
+    script = {i: [(hand_landmarks((200.0 + 10.0 * max(0, i - 20), 300.0), False), 0.1),
+                  (hand_landmarks((500.0, 300.0), True), 0.9)] for i in range(n)}
+    track, _ = run_anchored(script, n, anchor_every=3)
+    gaps = np.diff(np.flatnonzero(track.frame_seen))
+    assert gaps.max() == 6 and np.diff(np.flatnonzero(track.frame_seen[24:])).max() <= 3
+    x = track.landmarks[:, 0, 0, 0]
+    np.testing.assert_allclose(x[24:], 200.0 + 10.0 * (np.arange(24, n) - 20), atol=6.0)

@@ -8,12 +8,13 @@ keep their left/right slot: a tracked hand carries a decaying vote of its
 handedness evidence, and slots are assigned jointly with the wrists' x order
 and nearness to where each slot was last seen, so one bad frame cannot swap them.
 
-The tracker itself steps on every ``anchor_every``-th frame (3). Between two such
-anchors the landmark model runs only where interpolation would not do: a hand whose
-wrist or a fingertip moved more than ``fill_motion`` white-key widths, or that came,
-went or changed track, gets the middle frame looked at, and the halves in turn; a
-hand lost across the gap makes the tracker walk the gap frame by frame. On Bach this
-runs the model on half the frames with the same notes (docs/speed.md).
+The tracker itself steps on every ``anchor_every``-th frame (3; up to twice as far
+apart while the hands stay still). Between two such anchors the landmark model runs
+only where interpolation would not do: a hand whose wrist or a fingertip moved more
+than ``fill_motion`` white-key widths, or that came, went or changed track, gets the
+middle frame looked at, and the halves in turn; a hand lost across the gap makes the
+tracker walk the gap frame by frame. On Bach this runs the model on 43 % of the
+frames with the same notes (docs/speed.md).
 """
 
 from __future__ import annotations
@@ -194,6 +195,9 @@ class TrackerParams:
     #: widths across the gap, or a hand came, went or changed track (bisecting the gap)
     anchor_every: int = 3
     fill_motion: float = 0.25
+    #: while no hand needed a look in the last gap, the next one doubles, up to stretch x
+    #: anchor_every frames (not with anchor_every 1, which means the model on every frame)
+    stretch: int = 2
     #: palm search tiles: the keyboard band alone when known (searches repeat
     #: over frames, so the cheaper set suffices)
     tiles: TilePlan = field(default_factory=lambda: TilePlan(with_keyboard="keyboard"))
@@ -272,6 +276,7 @@ def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
     clock = {"decode": 0.0, "landmarks": 0.0, "palm": 0.0}
     pending: list[tuple[int, np.ndarray]] = []  # frames since the last anchor
     last: int | None = None  # the last anchor
+    gap = params.anchor_every  # frames to the next anchor
     source = iter(frames)
     while True:
         t0 = time.perf_counter()
@@ -281,7 +286,7 @@ def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
             continue
         if item is not None:
             pending.append(item)
-            if last is not None and len(pending) < params.anchor_every:
+            if last is not None and len(pending) < gap:
                 continue
         elif not pending:
             break
@@ -290,7 +295,8 @@ def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
         looks = filler.plan()
         followed, found = follow(det, image, state, clock, looks.crops)
         filler.apply(looks, found)
-        if pending and _must_walk(state.tracks, followed, params):
+        walked = bool(pending) and _must_walk(state.tracks, followed, params)
+        if walked:
             for f, between in pending:
                 step(det, between, f, keyboard, state, params, clock)
                 raw.record(f, state.tracks)
@@ -298,8 +304,10 @@ def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
             followed, _ = follow(det, image, state, clock)
         step(det, image, idx, keyboard, state, params, clock, followed)
         raw.record(idx, state.tracks)
-        if last is not None:
-            filler.add(last, pending, idx)
+        moved = filler.add(last, pending, idx) if last is not None else True
+        # while the hands stay still the anchors spread out (up to stretch x anchor_every)
+        still = not (moved or walked) and params.anchor_every > 1
+        gap = min(gap * 2, params.anchor_every * params.stretch) if still else params.anchor_every
         last, pending = idx, []
         if progress is not None:
             progress(idx + 1)
@@ -407,9 +415,13 @@ class _Filler:
         #: open (sub)gaps: (first anchor, the frames between, last anchor, slots to judge)
         self.todo: list[tuple[int, list[tuple[int, np.ndarray]], int, tuple[int, ...]]] = []
 
-    def add(self, a: int, between: list[tuple[int, np.ndarray]], b: int) -> None:
-        """A gap between anchors ``a`` and ``b`` (``between``: its frames, in order) to bisect."""
-        self.todo.append((a, between, b, (LEFT, RIGHT)))
+    def add(self, a: int, between: list[tuple[int, np.ndarray]], b: int) -> bool:
+        """A gap between anchors ``a`` and ``b`` (``between``: its frames, in order) to bisect;
+        False when neither hand needs a look in it (the hands were still)."""
+        need = self._judge(a, b, (LEFT, RIGHT))
+        if need and between:
+            self.todo.append((a, between, b, need))
+        return bool(need)
 
     def plan(self) -> _Looks:
         """The next looks of every gap still open: each gap's middle frame, for its hands that
