@@ -92,7 +92,10 @@ def track_hands(info: VideoInfo, keyboard: KeyboardGeometry, progress: Progress 
     from apfd.hands.track import track_video
 
     report = (lambda done: progress("hands", done, info.n_frames)) if progress else None
-    frames = prefetch(iter_frames(info.path, step=frame_step))
+    # decoded frames queued ahead: enough for the tracker's widest anchor gap (6) and the model
+    # calls at an anchor, within ~100 MB (4 at 4K)
+    depth = int(np.clip(100e6 // max(1, info.width * info.height * 3), 4, 12))
+    frames = prefetch(iter_frames(info.path, step=frame_step), depth=depth)
     track = track_video(frames, info.n_frames, keyboard, progress=report, params=tracker)
     return track.interpolated(frame_step) if frame_step > 1 else track
 
