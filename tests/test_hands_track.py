@@ -54,9 +54,6 @@ class ScriptedDetector:
         found = [self._find(int(image[0]), r) for r in rois]
         return [h for h in found if h is not None]
 
-    def follow(self, image: np.ndarray, rois: list[Roi]) -> list[Hand | None]:
-        return self.follow_many([(image, r) for r in rois])
-
     def follow_many(self, crops: list[tuple[np.ndarray, Roi]]) -> list[Hand | None]:
         return [self._find(int(image[0]), r) for image, r in crops]
 

@@ -307,12 +307,9 @@ class HandDetector:
             res.handedness[sel] = res2.handedness[better]
         return res
 
-    def follow(self, image_bgr: np.ndarray, rois: Sequence[Roi]) -> list[Hand | None]:
-        """One landmark pass per tracked region (same order); None where the hand is gone."""
-        return self.follow_many([(image_bgr, r) for r in rois])
-
     def follow_many(self, crops: Sequence[tuple[np.ndarray, Roi]]) -> list[Hand | None]:
-        """:meth:`follow` for regions of several images at once, as one batch."""
+        """One landmark pass per tracked region, of one image or several, as one batch (same
+        order); None where the hand is gone."""
         res = self.landmarks.crops(crops)
         return [self._hand(res.landmarks[i], res.presence[i], res.handedness[i])
                 if res.presence[i] >= self.min_presence else None for i in range(len(crops))]

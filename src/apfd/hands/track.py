@@ -84,21 +84,20 @@ class HandTrack:
         out = HandTrack(self.landmarks.copy(), self.scores.copy(), self.frame_seen.copy(), dict(self.timings),
                         dict(self.sampling))
         done = np.flatnonzero(self.frame_seen)
-        if len(done) < 2:
-            return out
-        skipped = np.flatnonzero(~self.frame_seen)
-        skipped = skipped[(skipped > done[0]) & (skipped < done[-1])]
-        nxt = np.searchsorted(done, skipped)
-        a, b = done[nxt - 1], done[nxt]
-        near = (b - a) <= max_gap
-        w = ((skipped - a) / np.maximum(b - a, 1)).astype(np.float32)[:, None, None]
         present = self.seen()
-        for s in (LEFT, RIGHT):
-            ok = near & present[a, s] & present[b, s]
-            f, wa, wb = skipped[ok], a[ok], b[ok]
-            out.landmarks[f, s] = (1 - w[ok]) * self.landmarks[wa, s] + w[ok] * self.landmarks[wb, s]
-            out.scores[f, s] = np.minimum(self.scores[wa, s], self.scores[wb, s])
+        for a, b in zip(done[:-1], done[1:]):
+            if 1 < b - a <= max_gap:
+                for s in (LEFT, RIGHT):
+                    if present[a, s] and present[b, s]:
+                        out.fill_line(s, a, b)
         return out
+
+    def fill_line(self, slot: int, a: int, b: int) -> None:
+        """Put ``slot``'s hand in frames a+1 .. b-1 on the line between frames a and b
+        (score: the lower of the two ends)."""
+        w = ((np.arange(a + 1, b) - a) / (b - a)).astype(np.float32)[:, None, None]
+        self.landmarks[a + 1 : b, slot] = (1 - w) * self.landmarks[a, slot] + w * self.landmarks[b, slot]
+        self.scores[a + 1 : b, slot] = min(self.scores[a, slot], self.scores[b, slot])
 
     def save(self, path: Path) -> None:
         Path(path).write_bytes(self.to_bytes())
@@ -535,10 +534,7 @@ class _Filler:
     def interpolate(self, out: HandTrack) -> None:
         """Fill the gaps judged smooth, linearly between the smoothed landmarks at their ends."""
         for s, a, b in self.gaps:
-            w = (np.arange(a + 1, b) - a) / (b - a)
-            w = w.astype(np.float32)[:, None, None]
-            out.landmarks[a + 1 : b, s] = (1 - w) * out.landmarks[a, s] + w * out.landmarks[b, s]
-            out.scores[a + 1 : b, s] = min(out.scores[a, s], out.scores[b, s])
+            out.fill_line(s, a, b)
 
 
 def follow(det: HandDetector, image: np.ndarray, state: _State, clock: dict[str, float] | None = None,
@@ -573,18 +569,14 @@ def step(det: HandDetector, image: np.ndarray, frame: int, keyboard: KeyboardGeo
         if h is None:
             unfollowed.append(t)
             continue
-        t.hand = h
-        t.vote = params.vote_decay * t.vote + _evidence(h)
-        t.age += 1
+        _advance(t, h, params)
         if not any(_same_hand(k.hand, h, params.same_hand_iou) for k in kept):
             kept.append(t)
     for t in unfollowed:  # after every followed hand, so a relocated one cannot take another's
         h = _relocate(det, image, t, clock)
         if h is None or any(_same_hand(k.hand, h, params.same_hand_iou) for k in kept):
             continue
-        t.hand = h
-        t.vote = params.vote_decay * t.vote + _evidence(h)
-        t.age += 1
+        _advance(t, h, params)
         kept.append(t)
     since = frame - state.last_detect
     lost = len(kept) < len(tracks)
@@ -607,6 +599,13 @@ def step(det: HandDetector, image: np.ndarray, frame: int, keyboard: KeyboardGeo
         state.last_pos[t.slot] = t.hand.landmarks[0, :2].astype(np.float64)
         state.last_seen[t.slot] = frame
     state.tracks = kept
+
+
+def _advance(track: _Track, hand: Hand, params: TrackerParams) -> None:
+    """The track follows ``hand`` into this frame: its handedness vote and age go on."""
+    track.hand = hand
+    track.vote = params.vote_decay * track.vote + _evidence(hand)
+    track.age += 1
 
 
 def _relocate(det: HandDetector, image: np.ndarray, track: _Track, clock: dict[str, float]) -> Hand | None:
