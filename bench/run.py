@@ -29,27 +29,36 @@ SHARED = Path(os.environ.get("APFD_SHARED_DATA", ROOT.parent / "shared" / "data"
 
 
 def decode_fps(video: Path) -> tuple[float, int]:
-    """Decode-only frames/s with the pipeline's own reader (one FFmpeg thread, BGR frames)."""
-    from apfd.video import open_capture
+    """Decode-only frames/s with the pipeline's own decoder (PyAV, one thread, frames left as
+    FFmpeg gives them: the tracker converts only the frames it looks at)."""
+    from apfd.video import iter_lazy_frames
 
-    cap = open_capture(video)
     n, t0 = 0, time.perf_counter()
-    while cap.grab():
-        cap.retrieve()
+    for _ in iter_lazy_frames(video):
         n += 1
-    cap.release()
     return n / (time.perf_counter() - t0), n
 
 
 def decode_cpu_ms(video: Path, frames: int = 800) -> dict[str, float]:
-    """CPU ms a decoded BGR frame: the pipeline's one-thread reader against OpenCV's default
-    (FFmpeg's thread pool), on the first ``frames`` frames."""
+    """CPU ms a frame, on the first ``frames`` frames: the pipeline's decoder (PyAV, one thread),
+    its BGR conversion of a frame the tracker looks at, and OpenCV's reader (BGR) with one
+    FFmpeg thread and with FFmpeg's thread pool (its default)."""
+    import itertools
+
     import cv2
 
-    from apfd.video import open_capture
+    from apfd.video import iter_lazy_frames, open_capture
 
     out = {}
-    for name, cap in (("one_thread", open_capture(video)), ("ffmpeg_pool", cv2.VideoCapture(str(video)))):
+    c0 = time.process_time()
+    kept = [f for _, f in itertools.islice(iter_lazy_frames(video), frames)]
+    out["pyav_one_thread"] = round((time.process_time() - c0) / max(len(kept), 1) * 1e3, 2)
+    c0 = time.process_time()
+    for f in kept[:200]:
+        f.bgr()
+    out["bgr_conversion"] = round((time.process_time() - c0) / max(min(len(kept), 200), 1) * 1e3, 2)
+    del kept
+    for name, cap in (("opencv_one_thread", open_capture(video)), ("opencv_ffmpeg_pool", cv2.VideoCapture(str(video)))):
         n, c0 = 0, time.process_time()
         while n < frames and cap.grab():
             cap.retrieve()
@@ -186,8 +195,9 @@ def main() -> None:
     bach = SHARED / "pianoray-bach"
     if (bach / "video.mp4").is_file():
         report["decode_cpu_ms"] = cpu = decode_cpu_ms(bach / "video.mp4")
-        print(f"- decoding Bach: {cpu['one_thread']} ms of CPU a frame with one FFmpeg thread, "
-              f"{cpu['ffmpeg_pool']} ms with FFmpeg's thread pool")
+        print(f"- decoding Bach, ms of CPU a frame: the pipeline's decoder {cpu['pyav_one_thread']} "
+              f"(+ {cpu['bgr_conversion']} for each frame the tracker looks at); OpenCV's reader with one "
+              f"FFmpeg thread {cpu['opencv_one_thread']}, with FFmpeg's pool {cpu['opencv_ffmpeg_pool']}")
         report["videos"].append(bench_video("pianoray-bach", bach / "video.mp4", bach / "midi.mid", 10**6))
         report["videos"].append(bench_video("pianoray-bach", bach / "video.mp4", bach / "midi.mid", 0,
                                             ("--track-every", "1")))

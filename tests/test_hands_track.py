@@ -167,6 +167,13 @@ def test_progress_is_reported() -> None:
     assert got == [1, 2, 3, 4, 5]
 
 
+def test_no_palm_search_while_both_hands_are_tracked_clearly() -> None:
+    # the default has no periodic check: the palm detector runs only to find the hands
+    track, det = run({i: two_hands(0.1 * i) for i in range(300)}, 300, params=TrackerParams(anchor_every=1))
+    assert det.palm_calls == [0]
+    assert track.seen().all()
+
+
 def test_params_override() -> None:
     track, det = run({i: two_hands(0) for i in range(12)}, 12, params=TrackerParams(anchor_every=1, redetect_every=5))
     assert det.palm_calls == [0, 5, 10]

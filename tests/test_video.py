@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from apfd.video import (cheap_sample_indices, decode_cost, iter_frames, keyframe_indices, probe, read_frames,
-                        sample_frame_indices)
+import pytest
+
+from apfd.errors import InputError
+from apfd.video import (LazyFrame, as_bgr, cheap_sample_indices, decode_cost, iter_frames, iter_lazy_frames,
+                        keyframe_indices, probe, read_frames, sample_frame_indices)
 
 
 def test_strided_iteration_yields_the_same_frames(sample_dir) -> None:
@@ -15,6 +18,35 @@ def test_strided_iteration_yields_the_same_frames(sample_dir) -> None:
     assert list(strided) == list(range(3, 40, 4))
     for i, frame in strided.items():
         np.testing.assert_array_equal(frame, full[i])
+
+
+def test_lazy_frames_are_the_same_frames_as_opencv_reads(sample_dir) -> None:
+    # the tracker's decoder (PyAV, converted on demand) gives OpenCV's pixels, frame for frame
+    video = sample_dir / "video.mp4"
+    cv = dict(iter_frames(video))
+    lazy = list(iter_lazy_frames(video))
+    assert [i for i, _ in lazy] == list(cv) == list(range(probe(video).n_frames))
+    for i, frame in lazy[:: max(1, len(lazy) // 12)]:
+        assert isinstance(frame, LazyFrame)
+        np.testing.assert_array_equal(as_bgr(frame), cv[i])
+        assert as_bgr(frame) is as_bgr(frame)  # converted once
+    assert [i for i, _ in iter_lazy_frames(video, step=4)] == list(range(0, len(cv), 4))
+    assert as_bgr(cv[0]) is cv[0]  # plain arrays pass through
+
+
+def test_lazy_frames_of_a_damaged_video(tmp_path, sample_dir) -> None:
+    whole = (sample_dir / "video.mp4").read_bytes()
+    cut = tmp_path / "cut.mp4"
+    cut.write_bytes(whole[: len(whole) // 3])
+    try:
+        n = sum(1 for _ in iter_lazy_frames(cut))
+    except InputError:
+        n = 0  # the container itself is unreadable: a one-line error
+    assert n < probe(sample_dir / "video.mp4").n_frames  # a damaged stream ends where it breaks
+    junk = tmp_path / "junk.mp4"
+    junk.write_bytes(b"not a video" * 100)
+    with pytest.raises(InputError, match="cannot decode video"):
+        list(iter_lazy_frames(junk))
 
 
 def test_random_access_matches_sequential_decode(sample_dir) -> None:

@@ -23,7 +23,7 @@ from apfd.contract import VideoMeta, atomic_write_bytes, validate_notes
 from apfd.errors import InputError
 from apfd.keys import KeyboardGeometry
 from apfd.midi import Notes, read_midi
-from apfd.video import VideoInfo, check_file, iter_frames, prefetch, probe
+from apfd.video import VideoInfo, check_file, iter_lazy_frames, prefetch, probe
 
 VIDEO_ID = re.compile(r"^[A-Za-z0-9._-]{1,128}$")
 
@@ -95,9 +95,24 @@ def track_hands(info: VideoInfo, keyboard: KeyboardGeometry, progress: Progress 
     # decoded frames queued ahead: enough for the tracker's widest anchor gap (6) and the model
     # calls at an anchor, within ~100 MB (4 at 4K)
     depth = int(np.clip(100e6 // max(1, info.width * info.height * 3), 4, 12))
-    frames = prefetch(iter_frames(info.path, step=frame_step), depth=depth)
-    track = track_video(frames, info.n_frames, keyboard, progress=report, params=tracker)
+    frames = prefetch(iter_lazy_frames(info.path, step=frame_step), depth=depth)
+    with _opencv_threads(1):
+        track = track_video(frames, info.n_frames, keyboard, progress=report, params=tracker)
     return track.interpolated(frame_step) if frame_step > 1 else track
+
+
+@contextmanager
+def _opencv_threads(n: int):
+    """OpenCV's own thread pool limited while the models' threads and the decoder use the cores:
+    its warps and conversions are small, and splitting them only competes (Bach: 2-4 % less CPU)."""
+    import cv2
+
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(n)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)
 
 
 def align(info: VideoInfo, notes: Notes, keyboard: KeyboardGeometry, landmarks: np.ndarray,

@@ -1,4 +1,5 @@
-"""Video probing and decoding (PyAV for container facts, OpenCV for frames)."""
+"""Video probing and decoding (PyAV for container facts and the tracker's frames, OpenCV for
+the other frame readers)."""
 
 from __future__ import annotations
 
@@ -115,6 +116,72 @@ def iter_frames(path: Path, start: int = 0, stop: int | None = None,
             i += 1
     finally:
         cap.release()
+
+
+class LazyFrame:
+    """A decoded frame kept as FFmpeg gave it, converted to BGR only when first asked for.
+
+    The hand tracker looks at fewer than half of the frames (its anchors and the looks between,
+    docs/speed.md), so the colour conversion of the others is never paid: PyAV decodes a Bach
+    frame in ~1.4 ms of CPU against ~2.1 ms decoded and converted by OpenCV. The conversion is
+    FFmpeg's swscale with OpenCV's settings (bicubic), so the pixels are the same as OpenCV's.
+    """
+
+    __slots__ = ("_frame", "_bgr")
+
+    def __init__(self, frame: object) -> None:
+        self._frame: object | None = frame
+        self._bgr: np.ndarray | None = None
+
+    def bgr(self) -> np.ndarray:
+        if self._bgr is None:
+            self._bgr = _reformatter().reformat(self._frame, format="bgr24", interpolation="BICUBIC").to_ndarray()
+            self._frame = None
+        return self._bgr
+
+
+_local = threading.local()
+
+
+def _reformatter() -> object:
+    """This thread's swscale context cache (a fresh one per conversion costs ~1 ms more)."""
+    if not hasattr(_local, "reformatter"):
+        from av.video.reformatter import VideoReformatter
+
+        _local.reformatter = VideoReformatter()
+    return _local.reformatter
+
+
+def as_bgr(frame: "np.ndarray | LazyFrame") -> np.ndarray:
+    """The BGR image of a frame from :func:`iter_frames` or :func:`iter_lazy_frames`."""
+    return frame.bgr() if isinstance(frame, LazyFrame) else frame
+
+
+def iter_lazy_frames(path: Path, step: int = 1) -> Iterator[tuple[int, LazyFrame]]:
+    """Yield (frame index, :class:`LazyFrame`) for every ``step``-th frame, decoded by PyAV with
+    one thread (FFmpeg's pool competes with the models, see :func:`open_capture`)."""
+    import av
+
+    step = max(1, int(step))
+    try:
+        container = av.open(str(path))
+    except (OSError, av.FFmpegError) as exc:
+        raise InputError(f"cannot decode video {path}: {exc}".replace("\n", " ")) from None
+    with container:
+        vs = container.streams.video[0]
+        vs.thread_count = 1
+        frames = container.decode(vs)
+        i = 0
+        while True:
+            try:
+                frame = next(frames)
+            except StopIteration:
+                return
+            except av.FFmpegError:  # a damaged stream ends where it breaks, as OpenCV's reader does
+                return
+            if i % step == 0:
+                yield i, LazyFrame(frame)
+            i += 1
 
 
 def prefetch(items: Iterable[T], depth: int = 4) -> Iterator[T]:

@@ -3,7 +3,7 @@
 As in MediaPipe's tracking graph, each hand's next region comes from its
 landmarks, and the (tiled, costly: 14 tiles on Bach) palm detector runs only
 when a hand is missing or a tracked hand fades (backing off while searches
-find nothing), and every ``redetect_every`` frames as a check on drift. Hands
+find nothing). Hands
 keep their left/right slot: a tracked hand carries a decaying vote of its
 handedness evidence, and slots are assigned jointly with the wrists' x order
 and nearness to where each slot was last seen, so one bad frame cannot swap them.
@@ -34,6 +34,7 @@ from apfd.errors import InputError
 from apfd.hands.detect import Hand, HandDetector, TilePlan, iou_matrix, right_score
 from apfd.hands.roi import Roi, box_from_landmarks, roi_from_landmarks
 from apfd.keys import KeyboardGeometry
+from apfd.video import as_bgr
 
 LEFT, RIGHT = 0, 1
 
@@ -178,13 +179,17 @@ class _Track:
 class TrackerParams:
     """Knobs of the tracker (frame units)."""
 
-    redetect_every: int = 250  # 10 s at 25 fps; each search costs ~14 model calls
+    #: a palm search every this many frames even while both hands are tracked and clear
+    #: (None: never, as MediaPipe's tracking graph; each search costs ~14 model calls, and on
+    #: Bach the 12 such searches of 250 frames apart found nothing)
+    redetect_every: int | None = None
     retry_every: int = 2  # first palm search period while fewer than two hands are tracked ...
     retry_max: int = 4  # ... doubling after each search that finds nothing, up to this: a
     # cap of 12 lost 6 % of the left hand's frames on the suite's coloured-light video
     fade_presence: float = 0.8  # a tracked hand below this triggers a palm search, backing
-    # off up to redetect_every: a fading hand is still tracked, and a search skips palms
+    # off up to fade_retry_max: a fading hand is still tracked, and a search skips palms
     # inside tracked hands, so repeated searches rarely add anything
+    fade_retry_max: int = 250
     vote_decay: float = 0.97
     same_hand_iou: float = 0.3
     slot_memory: int = 50  # frames a lost slot's last position still counts
@@ -289,7 +294,8 @@ def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
                 continue
         elif not pending:
             break
-        idx, image = pending.pop()  # the newest frame is the next anchor; the rest lie between
+        idx, frame = pending.pop()  # the newest frame is the next anchor; the rest lie between
+        image = as_bgr(frame)
         # the looks between earlier anchors share the model call of this anchor's tracks
         looks = filler.plan()
         followed, found = follow(det, image, state, clock, looks.crops)
@@ -297,7 +303,7 @@ def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
         walked = bool(pending) and _must_walk(state.tracks, followed, params)
         if walked:
             for f, between in pending:
-                step(det, between, f, keyboard, state, params, clock)
+                step(det, as_bgr(between), f, keyboard, state, params, clock)
                 raw.record(f, state.tracks)
             last, pending = pending[-1][0], []
             followed, _ = follow(det, image, state, clock)
@@ -432,7 +438,8 @@ class _Filler:
             if not need or not frames:
                 continue
             mid = len(frames) // 2
-            m, image = frames[mid]
+            m, frame = frames[mid]
+            image = as_bgr(frame)
             for s in need:
                 lm, owner = self._guess(lo, hi, m, s)
                 steady = owner >= 0 and self.raw.owner[lo, s] == self.raw.owner[hi, s]
@@ -582,14 +589,14 @@ def step(det: HandDetector, image: np.ndarray, frame: int, keyboard: KeyboardGeo
     lost = len(kept) < len(tracks)
     missing = len(kept) < 2
     wanting = missing or any(t.hand.presence < params.fade_presence for t in kept)
-    need = (since >= params.redetect_every or lost
-            or (wanting and since >= max(state.retry, params.retry_every)))
+    periodic = params.redetect_every is not None and since >= params.redetect_every
+    need = periodic or lost or (wanting and since >= max(state.retry, params.retry_every))
     if need:
         state.last_detect = frame
         t0 = time.perf_counter()
         new = _new_tracks(det, image, keyboard, kept, params)
         clock["palm"] = clock.get("palm", 0.0) + time.perf_counter() - t0
-        cap = params.retry_max if missing else params.redetect_every
+        cap = params.retry_max if missing else params.fade_retry_max
         state.retry = (params.retry_every if new or lost
                        else min(cap, max(state.retry, params.retry_every) * 2))
         kept += new
