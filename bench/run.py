@@ -50,14 +50,15 @@ def decode_cpu_ms(video: Path, frames: int = 800) -> dict[str, float]:
     from apfd.video import iter_lazy_frames, open_capture
 
     out = {}
-    c0 = time.process_time()
-    kept = [f for _, f in itertools.islice(iter_lazy_frames(video), frames)]
-    out["pyav_one_thread"] = round((time.process_time() - c0) / max(len(kept), 1) * 1e3, 2)
-    c0 = time.process_time()
-    for f in kept[:200]:
-        f.bgr()
-    out["bgr_conversion"] = round((time.process_time() - c0) / max(min(len(kept), 200), 1) * 1e3, 2)
-    del kept
+    n, converting, c0 = 0, 0.0, time.process_time()
+    for _, f in itertools.islice(iter_lazy_frames(video), frames):  # no frame kept: the RSS of the
+        n += 1  # extract child processes forked from here must stay theirs
+        if n % 4 == 0:
+            t = time.process_time()
+            f.bgr()
+            converting += time.process_time() - t
+    out["pyav_one_thread"] = round((time.process_time() - c0 - converting) / max(n, 1) * 1e3, 2)
+    out["bgr_conversion"] = round(converting / max(n // 4, 1) * 1e3, 2)
     for name, cap in (("opencv_one_thread", open_capture(video)), ("opencv_ffmpeg_pool", cv2.VideoCapture(str(video)))):
         n, c0 = 0, time.process_time()
         while n < frames and cap.grab():
