@@ -170,18 +170,12 @@ def iter_lazy_frames(path: Path, step: int = 1) -> Iterator[tuple[int, LazyFrame
     with container:
         vs = container.streams.video[0]
         vs.thread_count = 1
-        frames = container.decode(vs)
-        i = 0
-        while True:
-            try:
-                frame = next(frames)
-            except StopIteration:
-                return
-            except av.FFmpegError:  # a damaged stream ends where it breaks, as OpenCV's reader does
-                return
-            if i % step == 0:
-                yield i, LazyFrame(frame)
-            i += 1
+        try:
+            for i, frame in enumerate(container.decode(vs)):
+                if i % step == 0:
+                    yield i, LazyFrame(frame)
+        except av.FFmpegError:  # a damaged stream ends where it breaks, as OpenCV's reader does
+            return
 
 
 def prefetch(items: Iterable[T], depth: int = 4) -> Iterator[T]:

@@ -34,7 +34,7 @@ from apfd.errors import InputError
 from apfd.hands.detect import Hand, HandDetector, TilePlan, iou_matrix, right_score
 from apfd.hands.roi import Roi, box_from_landmarks, roi_from_landmarks
 from apfd.keys import KeyboardGeometry
-from apfd.video import as_bgr
+from apfd.video import LazyFrame, as_bgr
 
 LEFT, RIGHT = 0, 1
 
@@ -258,7 +258,7 @@ def _evidence(hand: Hand) -> float:
     return float(np.clip(right_score(hand.landmarks, hand.handedness), -1.5, 1.5))
 
 
-def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
+def track_video(frames: Iterable[tuple[int, np.ndarray | LazyFrame]], n_frames: int,
                 keyboard: KeyboardGeometry | None, detector: HandDetector | None = None,
                 redetect_every: int | None = None, progress: Callable[[int], None] | None = None,
                 params: TrackerParams | None = None) -> HandTrack:
@@ -272,7 +272,7 @@ def track_video(frames: Iterable[tuple[int, np.ndarray]], n_frames: int,
     ``params``, when given, overrides ``redetect_every``. ``progress`` gets the
     number of frames of the video passed so far.
     """
-    params = params or (TrackerParams() if redetect_every is None else TrackerParams(redetect_every=redetect_every))
+    params = params or TrackerParams(redetect_every=redetect_every)
     det = detector if detector is not None else HandDetector()
     raw = _RawTrack(n_frames)
     filler = _Filler(det, raw, params, _key_width(keyboard))
