@@ -9,7 +9,9 @@ when present, the real Bach video, runs the whole extraction with no offset hint
 prints accuracy (hand+finger), F1 at confidence > 0, the offset error, the share of frames the
 landmark model ran on, and the hand stage's time. Writes data/variants/hand_sampling.json.
 
-    .venv/bin/python scripts/hand_sampling.py [VARIANTS...]   # default: 1:1 2:1 1:3:0.25
+    .venv/bin/python scripts/hand_sampling.py [VARIANTS...]   # default: 1:1 1:3:0.25 notes
+
+A variant ``notes[:P[:S]]`` is the note-planned default (P press frames, a survey every S frames).
 """
 
 from __future__ import annotations
@@ -42,12 +44,18 @@ def cases() -> list[tuple[str, Path, Path, Path, float]]:
 
 
 def parse(variant: str) -> tuple[int, TrackerParams]:
+    """``notes[:P[:S]]``: note-planned frames (P press frames, a survey every S frames; the
+    default); ``K:A:M``: the motion tracker at frame step K, anchors every A, fill motion M."""
     parts = variant.split(":")
+    if parts[0] == "notes":
+        base = TrackerParams()
+        return 1, TrackerParams(model_frames="notes", press_frames=int(parts[1]) if len(parts) > 1 else base.press_frames,
+                                survey_every=int(parts[2]) if len(parts) > 2 else base.survey_every)
     step = int(parts[0])
     anchor = int(parts[1]) if len(parts) > 1 else 1
     base = TrackerParams()
     motion = float(parts[2]) if len(parts) > 2 else base.fill_motion
-    return step, TrackerParams(anchor_every=anchor, fill_motion=motion)
+    return step, TrackerParams(anchor_every=anchor, fill_motion=motion, model_frames="motion")
 
 
 def main(variants: list[str]) -> None:
@@ -62,7 +70,8 @@ def main(variants: list[str]) -> None:
             r = evaluate(load_fingering(out / "notes.parquet"), load_fingering(truth))
             row = {"video": name, "variant": variant, "accuracy": r["accuracy"], "f1": r["table"][0]["f1"],
                    "offset_error_ms": abs(meta.midi_to_video_offset_s - offset) * 1e3,
-                   "model_frame_share": meta.hands["model_frame_share"], "hands_s": meta.timings_s["hands"]}
+                   "model_frame_share": meta.hands["model_frame_share"],
+                   "hands_s": meta.timings_s["hands"] + meta.timings_s.get("hands-survey", 0.0)}
             rows.append(row)
             print(f"| {name} | {variant} | {row['accuracy']:.3f} | {row['f1']:.3f} | "
                   f"{row['offset_error_ms']:.0f} ms | {row['model_frame_share']:.2f} | {row['hands_s']:.1f} s |",
@@ -71,4 +80,4 @@ def main(variants: list[str]) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:] or ["1:1", "2:1", "1:3:0.25"])
+    main(sys.argv[1:] or ["1:1", "1:3:0.25", "notes"])

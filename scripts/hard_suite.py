@@ -69,21 +69,27 @@ def metrics(table, truth: pl.DataFrame) -> dict:
             "wrong_sure_share_of_notes": sure_wrong / max(len(m), 1), "ece": r["calibration_error"]}
 
 
-def load_case(name: str):
+def load_case(name: str, tracker: TrackerParams):
     """The case's inputs, its true keyboard (meta.json: the suite measures the assignment, not the
-    keyboard detection), the tracked hands (cached in hands.npz) with landmark noise, the truth."""
+    keyboard detection), the tracked hands with landmark noise, the truth. The hands are cached per
+    tracker setting: hands.npz for the motion tracker (``--tracker motion``, the default before
+    note-planned frames), hands-notes-P-M.npz for note-planned frames (P press frames, cover margin M), planned
+    at the true offset."""
     seed = HARD_SUITE[name][0]
     d, offset = render_hard_case(ROOT / "data" / "hard", name)
     info, notes = stages.read_inputs(d / "video.mp4", d / "midi.mid")
     kb = KeyboardGeometry.from_json(json.loads((d / "meta.json").read_text())["keyboard"])
-    if not (d / "hands.npz").is_file():
-        stages.track_hands(info, kb, 1, TrackerParams()).save(d / "hands.npz")
-    track = HandTrack.load(d / "hands.npz")
+    cached = d / (f"hands-notes-{tracker.press_frames}-{tracker.cover_margin:g}.npz"
+                  if tracker.model_frames != "motion" else "hands.npz")
+    if not cached.is_file():
+        stages.hands_and_alignment(info, kb, notes, tracker, offset=offset)[0].save(cached)
+    track = HandTrack.load(cached)
     return info, notes, kb, noisy(track, kb, seed), offset, load_fingering(d / "truth.parquet")
 
 
-def run_case(name: str, modes: dict[str, AssignParams], search: bool = False) -> dict:
-    info, notes, kb, track, offset, truth = load_case(name)
+def run_case(name: str, modes: dict[str, AssignParams], search: bool = False,
+             tracker: TrackerParams = TrackerParams()) -> dict:
+    info, notes, kb, track, offset, truth = load_case(name, tracker)
     out = {}
     for mode, params in modes.items():
         assigner = stages.build_assigner(info, kb, track, params)
@@ -118,11 +124,15 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--only", nargs="*", default=None)
     ap.add_argument("--search", action="store_true")
+    ap.add_argument("--tracker", choices=("notes", "motion"), default="notes",
+                    help="note-planned model frames (the default) or the motion tracker (the default before)")
+    ap.add_argument("--press-frames", type=int, default=TrackerParams().press_frames)
     args = ap.parse_args()
     names = args.only or list(HARD_SUITE)
+    tracker = TrackerParams(model_frames=args.tracker, press_frames=args.press_frames)
     report = {}
     for name in names:
-        report[name] = run_case(name, MODES, args.search)
+        report[name] = run_case(name, MODES, args.search, tracker)
         print(name, {m: round(r["accuracy"], 3) for m, r in report[name].items()}, file=sys.stderr)
     print("accuracy / precision at c>0.5 / recall at c>0.5 / wrong with c>=0.9 (notes) / ECE\n")
     print(table(report, list(MODES)))

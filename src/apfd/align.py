@@ -18,6 +18,7 @@ notes fall inside the video there, and the peak is not at the edge of the search
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -43,6 +44,8 @@ class Alignment:
     drift: dict | None = None
     notes_in_video: int | None = None  # notes whose onset falls inside the video at this offset
     at_edge: bool = False  # the peak is at an end of the searched range
+    #: the offset found on the survey pass's track, before :func:`refined` (None: not refined)
+    survey_offset: float | None = None
 
     @property
     def reliable(self) -> bool | None:
@@ -61,6 +64,7 @@ class Alignment:
             "reliable": self.reliable,
             "audio_onset_s": self.audio_onset_s,
             "notes_in_video": self.notes_in_video,
+            "survey_offset_s": None if self.survey_offset is None else round(self.survey_offset, 4),
             "drift": self.drift,
             "curve": [[round(o, 4), round(s, 4)] for o, s in self.curve],
         }
@@ -241,3 +245,20 @@ def estimate_drift(assigner: FingerAssigner, notes: Notes, offset: float, n_segm
         "drift_s": float(slope * span),
         "significant": bool(abs(slope * span) > 1.0 / assigner.fps),
     }
+
+
+def refined(assigner: FingerAssigner, notes: Notes, survey: Alignment, radius_frames: int = 2) -> Alignment:
+    """``survey`` (found on the survey pass's track, whose anchors lie ``survey_every`` frames
+    apart) refined on the final track within +-``radius_frames`` frames, in frame steps, then quarter
+    frames, on the notes well inside the video. A given offset stays; the curve, margin and drift
+    stay the survey's (the final track's frames are where the survey's offset put the presses)."""
+    if survey.method == "given":
+        return survey
+    duration_s = assigner.n_frames / assigner.fps
+    radius = radius_frames / assigner.fps
+    t = notes.onset + survey.offset
+    inner = (t >= radius + 0.25) & (t < duration_s - radius - 0.25)
+    fine = _take(notes, inner) if inner.sum() >= MIN_RELIABLE_NOTES else notes
+    best, score, _, _ = refine(assigner, fine, survey.offset, radius_s=radius)
+    return dataclasses.replace(survey, offset=best, score=score, survey_offset=survey.offset,
+                               notes_in_video=notes_inside(notes, best, duration_s))

@@ -75,7 +75,7 @@ def check_frame_size(width: int, height: int, path: Path, what: str = "video fra
                          f"{MIN_SIDE} px or more than {MAX_ASPECT:g} times the other): {path}")
 
 
-def _rotation(frame: object) -> int:
+def display_rotation(frame: object) -> int:
     """Degrees to turn a decoded frame clockwise to display it (from its display matrix)."""
     try:
         r = int(round(float(getattr(frame, "rotation", 0) or 0)))
@@ -162,7 +162,7 @@ def probe(path: Path) -> VideoInfo:
     if duration > s.max_duration_s:
         raise InputError(f"video is {duration:.0f} s long, over the limit of {s.max_duration_s:.0f} s "
                          f"(APFD_MAX_DURATION_S): {path}")
-    rotation = _rotation(frame)
+    rotation = display_rotation(frame)
     w, h = (frame.height, frame.width) if rotation in (90, 270) else (frame.width, frame.height)
     return VideoInfo(path=path, fps=fps, n_frames=n, width=w, height=h, has_audio=has_audio, rotation=rotation,
                      sha256=digest)
@@ -310,7 +310,7 @@ def iter_lazy_frames(path: Path, step: int = 1) -> Iterator[tuple[int, LazyFrame
                         raise InputError(f"video changes its frame size midway ({size[0]}x{size[1]} to "
                                          f"{frame.width}x{frame.height} at frame {i}): {path}")
                     check_frame_size(frame.width, frame.height, path)
-                    size, rotation = (frame.width, frame.height), _rotation(frame)
+                    size, rotation = (frame.width, frame.height), display_rotation(frame)
                 if i % step == 0:
                     yield i, LazyFrame(frame, rotation)
         except av.FFmpegError:  # a damaged stream ends where it breaks, as OpenCV's reader does
@@ -406,7 +406,7 @@ def read_frames(path: Path, indices: Iterable[int],
                 pos = round(float((frame.pts - start) * tb) * fps) if frame.pts is not None else pos + 1
                 if pos >= idx:
                     check_frame_size(frame.width, frame.height, path)
-                    rotation = _rotation(frame) if rotation is None else rotation
+                    rotation = display_rotation(frame) if rotation is None else rotation
                     out[idx] = upright(frame.to_ndarray(format="bgr24"), rotation)
                     break
             else:

@@ -73,8 +73,10 @@ FrameStep = Annotated[int, typer.Option("--frame-step", min=1, max=10,
                                              "between (faster, less exact: docs/speed.md)")]
 TrackEvery = Annotated[Optional[int], typer.Option(
     "--track-every", min=1, max=10,
-    help="the hand tracker steps on every n-th frame and runs the landmark model between only where "
-         "a hand moved, came or went (default: 3; 1: the model on every frame; docs/speed.md)")]
+    help="use the motion tracker instead of note-planned model frames: it steps on every n-th frame "
+         "and runs the landmark model between only where a hand moved, came or went (3: the default "
+         "before note planning; 1: the model on every frame; docs/speed.md). Default: the model runs "
+         "on a survey of the hands and on the frames the notes' presses need")]
 
 
 MODES = ("improved", "paper")

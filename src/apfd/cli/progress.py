@@ -22,7 +22,8 @@ from typing import Iterator
 from rich.console import Console
 
 #: the task runs of one video, in the order they finish
-STEPS = ("fetch-inputs", "read-inputs", "keyboard", "hands", "align", "assign-fingers", "write-outputs")
+STEPS = ("fetch-inputs", "read-inputs", "keyboard", "hands-survey", "align", "hands", "assign-fingers",
+         "write-outputs")
 _RUN = re.compile(r"^(?P<stage>[\w.-]+)\[(?P<video>.+)\]$")
 #: the per-video lines of the build flow's ``process-video`` task (flows/build_dataset.py)
 _VIDEO_LINE = re.compile(r"^(?P<video>\S+?)(: | failed: )")

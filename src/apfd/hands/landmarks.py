@@ -92,6 +92,7 @@ class LandmarkModel:
         self.model = model
         self.mirror = mirror
         self.size = size
+        self.crops_run = 0  # crops the model has seen (``make bench`` reports them per note)
 
     def __call__(self, image_bgr: np.ndarray, rois: Sequence[Roi]) -> LandmarkResult:
         return self.crops([(image_bgr, r) for r in rois])
@@ -101,6 +102,7 @@ class LandmarkModel:
         n = len(crops)
         if n == 0:
             return LandmarkResult(np.zeros((0, N_LANDMARKS, 3)), np.zeros(0), np.zeros(0))
+        self.crops_run += n
         batch = np.empty((n, self.size, self.size, 3), np.float32)
         mats = []
         for i, (image_bgr, roi) in enumerate(crops):

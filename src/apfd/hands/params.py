@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from apfd.hands.detect import TilePlan
 
@@ -33,6 +33,39 @@ class TrackerParams:
     #: while no hand needed a look in the last gap, the next one doubles, up to stretch x
     #: anchor_every frames (not with anchor_every 1, which means the model on every frame)
     stretch: int = 2
+    #: note-planned model frames (docs/speed.md): a survey pass steps on every ``survey_every``-th
+    #: frame (looks between only where a hand moved far, came, went or changed track; frames no
+    #: anchor needs are not even decoded where nothing depends on them) and the offset is found from it;
+    #: a second pass runs the landmark model on the first ``press_frames`` frames of each note's
+    #: press, for the hand(s) within ``cover_margin`` white keys of its key. ``model_frames``:
+    #: "notes" for that, "motion" for the motion tracker above on every frame it is given
+    #: (``--track-every``), "auto" (the default) for notes when the offset is given and motion
+    #: otherwise: a survey 12 frames apart placed the offset 2 s wrong on a fast synthetic video
+    model_frames: str = "auto"
+    survey_every: int = 12
+    #: the survey looks between its anchors where a wrist or fingertip moved more than this many
+    #: white keys (the motion tracker's ``fill_motion``, coarser)
+    survey_motion: float = 1.0
+    press_frames: int = 1
+    cover_margin: float = 2.0
     #: palm search tiles: the keyboard band alone when known (searches repeat
     #: over frames, so the cheaper set suffices)
     tiles: TilePlan = field(default_factory=lambda: TilePlan(with_keyboard="keyboard"))
+
+
+def survey_params(params: TrackerParams) -> TrackerParams:
+    """The survey pass's tracker: anchors ``survey_every`` frames apart, never spreading, looks
+    between them only where a hand moved more than ``survey_motion`` white keys, came, went or
+    changed track."""
+    return replace(params, anchor_every=params.survey_every, stretch=1, fill_motion=params.survey_motion)
+
+
+MODEL_FRAMES = ("auto", "notes", "motion")
+
+
+def plans_notes(params: TrackerParams, frame_step: int, offset: float | None) -> bool:
+    """Whether the landmark model's frames are planned from the notes (see ``model_frames``;
+    never with a frame step above 1)."""
+    if frame_step != 1:
+        return False
+    return params.model_frames == "notes" or (params.model_frames == "auto" and offset is not None)

@@ -32,6 +32,10 @@ class HandTrack:
     timings: dict[str, float] = field(default_factory=dict)
     #: how the tracker chose the frames the model saw (``track_every``, ``fill_motion``); not saved
     sampling: dict[str, float] = field(default_factory=dict)
+    #: the models' landmarks before smoothing (:class:`RawTrack`; what a later pass adds to); not saved
+    raw: "RawTrack | None" = None
+    #: landmark-model crops run to make this track; not saved
+    crops: int = 0
 
     @classmethod
     def empty(cls, n_frames: int) -> "HandTrack":
@@ -65,7 +69,7 @@ class HandTrack:
         frames the models saw.
         """
         out = HandTrack(self.landmarks.copy(), self.scores.copy(), self.frame_seen.copy(), dict(self.timings),
-                        dict(self.sampling))
+                        dict(self.sampling), crops=self.crops)
         done = np.flatnonzero(self.frame_seen)
         present = self.seen()
         for a, b in zip(done[:-1], done[1:]):

@@ -35,7 +35,7 @@ from apfd.video import LazyFrame, as_bgr
 def track_video(frames: Iterable[tuple[int, np.ndarray | LazyFrame]], n_frames: int,
                 keyboard: KeyboardGeometry | None, detector: HandDetector | None = None,
                 redetect_every: int | None = None, progress: Callable[[int], None] | None = None,
-                params: TrackerParams | None = None) -> HandTrack:
+                params: TrackerParams | None = None, spacing: int = 1) -> HandTrack:
     """Landmarks of the left and right hand in every frame of a video.
 
     The tracker (:func:`step`) runs on every ``params.anchor_every``-th frame;
@@ -44,7 +44,8 @@ def track_video(frames: Iterable[tuple[int, np.ndarray | LazyFrame]], n_frames: 
     skip indices (the tracker fills those only where it judged a gap smooth;
     :meth:`HandTrack.interpolated` fills the rest);
     ``params``, when given, overrides ``redetect_every``. ``progress`` gets the
-    number of frames of the video passed so far.
+    number of frames of the video passed so far. Anchors are ``anchor_every`` x ``spacing`` frame
+    indices apart (``spacing``: k for a ``frames`` that gives every k-th frame).
     """
     params = params or TrackerParams(redetect_every=redetect_every)
     det = detector if detector is not None else HandDetector()
@@ -64,7 +65,7 @@ def track_video(frames: Iterable[tuple[int, np.ndarray | LazyFrame]], n_frames: 
             continue
         if item is not None:
             pending.append(item)
-            if last is not None and len(pending) < gap:
+            if last is not None and item[0] - last < gap * spacing:
                 continue
         elif not pending:
             break
@@ -97,7 +98,14 @@ def track_video(frames: Iterable[tuple[int, np.ndarray | LazyFrame]], n_frames: 
     filler.interpolate(out)
     out.timings = clock
     out.sampling = {"track_every": params.anchor_every, "fill_motion": params.fill_motion}
+    out.raw = raw
+    out.crops = crops_run(det)
     return out
+
+
+def crops_run(det: HandDetector) -> int:
+    """The landmark crops ``det`` has run (0 for a stand-in without a landmark model)."""
+    return int(getattr(getattr(det, "landmarks", None), "crops_run", 0))
 
 
 def _must_walk(tracks: list[Track], followed: list[Hand | None], params: TrackerParams) -> bool:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from apfd.assignment.assigner import AssignParams
 from apfd.errors import InputError
-from apfd.hands.params import TrackerParams
+from apfd.hands.params import MODEL_FRAMES, TrackerParams
 
 VIDEO_ID = re.compile(r"^[A-Za-z0-9._-]{1,128}$")
 
@@ -80,16 +80,21 @@ class PipelineParams:
 
     @classmethod
     def of(cls, mode: str = "improved", frame_step: int = 1, track_every: int | None = None,
-           **kwargs) -> "PipelineParams":
-        """From the command line's options: ``--mode``, ``--frame-step``, ``--track-every``."""
-        return cls(assign=AssignParams(mode=mode), tracker=tracker_params(track_every),
+           model_frames: str | None = None, **kwargs) -> "PipelineParams":
+        """From the command line's options: ``--mode``, ``--frame-step``, ``--track-every``,
+        ``--model-frames``."""
+        return cls(assign=AssignParams(mode=mode), tracker=tracker_params(track_every, model_frames),
                    frame_step=int(frame_step), **kwargs)
 
 
-def tracker_params(track_every: int | None = None) -> TrackerParams:
-    """The tracker's defaults, or stepping on every ``track_every``-th frame (1: the model on every frame)."""
+def tracker_params(track_every: int | None = None, model_frames: str | None = None) -> TrackerParams:
+    """The tracker's defaults (note-planned model frames when the offset is given), the motion
+    tracker stepping on every ``track_every``-th frame (1: the model on every frame), or the
+    ``model_frames`` named (auto, notes, motion)."""
+    if model_frames is not None and model_frames not in MODEL_FRAMES:
+        raise InputError(f"model_frames must be one of {', '.join(MODEL_FRAMES)}, not {model_frames!r}")
     if track_every is None:
-        return TrackerParams()
+        return TrackerParams(model_frames=model_frames or "auto")
     if not 1 <= int(track_every) <= MAX_STEP:
         raise InputError(f"track_every must be 1-{MAX_STEP}, not {track_every}")
-    return TrackerParams(anchor_every=int(track_every))
+    return TrackerParams(anchor_every=int(track_every), model_frames=model_frames or "motion")

@@ -65,14 +65,18 @@ def run_pipeline(inputs: VideoInputs, params: PipelineParams = PipelineParams(),
 
 
 def hands_summary(track, frame_step: int = 1) -> dict:
-    """``video.json``'s ``hands``: how often each hand was found, and on what share of the
-    frames the landmark model ran (the rest were interpolated)."""
+    """``video.json``'s ``hands``: how often each hand was found, how many crops the landmark model
+    ran on, on what share of the frames it ran and on what share of the (frame, hand) pairs it
+    looked for a hand (the rest were interpolated)."""
     seen = track.seen()  # [frames, 2]
     n = max(len(seen), 1)
+    looked = track.raw.ran.sum() if track.raw is not None else 2 * track.frame_seen.sum()
     return {
         "frame_step": int(frame_step),
         **track.sampling,
+        "landmark_crops": int(track.crops),
         "model_frame_share": round(float(track.frame_seen.sum() / n), 4),
+        "model_hand_share": round(float(looked / (2 * n)), 4),
         "left_seen_share": round(float(seen[:, 0].sum() / n), 4),
         "right_seen_share": round(float(seen[:, 1].sum() / n), 4),
         "both_seen_share": round(float(seen.all(axis=1).sum() / n), 4),

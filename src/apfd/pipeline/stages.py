@@ -25,6 +25,8 @@ from apfd.errors import InputError
 from apfd.hands.params import TrackerParams
 from apfd.keyboard.geometry import KeyboardGeometry
 from apfd.midi import Notes, read_midi
+from apfd.hands.result import HandTrack
+from apfd.sparse_decode import iter_needed_frames
 from apfd.video import VideoInfo, check_file, iter_lazy_frames, prefetch, probe
 
 #: progress(stage, done, total): lets the CLI draw bars and the flows update an artifact.
@@ -86,21 +88,71 @@ def find_keyboard(info: VideoInfo, notes: Notes, keyboard_frames: int, seed: int
                                     info=info, allow_unreliable=allow_unreliable_keyboard)
 
 
-def track_hands(info: VideoInfo, keyboard: KeyboardGeometry, frame_step: int, tracker: TrackerParams,
-                progress: Progress | None = None):
-    """Hand landmarks for every frame (``HandTrack``): the tracker sees every ``frame_step``-th
-    frame (and calls the models on the ones its ``TrackerParams`` pick); the frames between
-    are interpolated."""
+def survey_hands(info: VideoInfo, keyboard: KeyboardGeometry, frame_step: int, tracker: TrackerParams,
+                 offset: float | None = None, progress: Progress | None = None) -> HandTrack:
+    """Both hands over the whole video. With note-planned model frames (the default): the survey
+    pass, anchors ``tracker.survey_every`` frames apart, the frames no anchor needs left undecoded
+    where nothing depends on them; the offset is found from it and :func:`track_hands` adds the
+    presses (``plans_notes``: by default when the offset is given). Otherwise the motion tracker's
+    final track: it sees every ``frame_step``-th frame (and calls the models on the ones its
+    ``TrackerParams`` pick), the frames between interpolated."""
+    from apfd.hands.params import plans_notes, survey_params
     from apfd.hands.track import track_video
 
-    report = (lambda done: progress("hands", done, info.n_frames)) if progress else None
-    # decoded frames queued ahead: enough for the tracker's widest anchor gap (6) and the model
-    # calls at an anchor, within ~100 MB (4 at 4K)
-    depth = int(np.clip(100e6 // max(1, info.width * info.height * 3), 4, 12))
-    frames = prefetch(iter_lazy_frames(info.path, step=frame_step), depth=depth)
+    planned = plans_notes(tracker, frame_step, offset)
+    stage = "hands-survey" if planned else "hands"
+    report = (lambda done: progress(stage, done, info.n_frames)) if progress else None
+    if planned:
+        frames = prefetch(iter_needed_frames(info.path, _nothing), depth=_queue_depth(info))
+        with _opencv_threads(1):
+            survey = track_video(frames, info.n_frames, keyboard, progress=report, params=survey_params(tracker))
+        survey.sampling["survey"] = True
+        return survey
+    frames = prefetch(iter_lazy_frames(info.path, step=frame_step), depth=_queue_depth(info))
     with _opencv_threads(1):
-        track = track_video(frames, info.n_frames, keyboard, progress=report, params=tracker)
+        track = track_video(frames, info.n_frames, keyboard, progress=report, params=tracker, spacing=frame_step)
     return track.interpolated(frame_step) if frame_step > 1 else track
+
+
+def track_hands(info: VideoInfo, keyboard: KeyboardGeometry, notes: Notes, survey: HandTrack,
+                survey_alignment: alignment.Alignment, tracker: TrackerParams,
+                progress: Progress | None = None) -> HandTrack:
+    """Hand landmarks for every frame (``HandTrack``): with note-planned model frames, the survey's
+    track plus the landmark model on the first ``tracker.press_frames`` frames of every note's
+    press at the survey's offset, for the hand(s) over its key (only those frames are decoded
+    where nothing else depends on them); after the motion tracker its track is the track."""
+    from apfd.hands.planned import planned_pass, press_plan
+
+    if not survey.sampling.get("survey"):
+        return survey
+    onset = np.rint((notes.onset + survey_alignment.offset) * info.fps).astype(np.int64)
+    plan = press_plan(survey, keyboard, onset, notes.pitch, tracker)
+    report = (lambda done: progress("hands", done, info.n_frames)) if progress else None
+    frames = prefetch(iter_needed_frames(info.path, plan.__contains__), depth=_queue_depth(info))
+    with _opencv_threads(1):
+        return planned_pass(frames, plan, survey, tracker, progress=report)
+
+
+def hands_and_alignment(info: VideoInfo, keyboard: KeyboardGeometry, notes: Notes, tracker: TrackerParams,
+                        offset: float | None = None, audio: Path | None = None, frame_step: int = 1,
+                        assign: AssignParams = AssignParams()) -> tuple[HandTrack, alignment.Alignment]:
+    """The hand stages in order (survey, offset, planned pass, refined offset), for the scripts and
+    experiments that want a video's hands without the rest of the pipeline."""
+    survey = survey_hands(info, keyboard, frame_step, tracker, offset)
+    coarse = find_survey_offset(info, notes, build_survey_assigner(info, keyboard, survey, assign), offset, audio)
+    track = track_hands(info, keyboard, notes, survey, coarse, tracker)
+    return track, refine_offset(notes, build_assigner(info, keyboard, track, assign), coarse, track)
+
+
+def _nothing(index: int) -> bool:
+    """The survey needs no frame in particular (its anchors take the frames that get decoded)."""
+    return False
+
+
+def _queue_depth(info: VideoInfo) -> int:
+    """Decoded frames queued ahead: enough for the tracker's widest anchor gap and the model calls
+    at an anchor, within ~100 MB (4 at 4K)."""
+    return int(np.clip(100e6 // max(1, info.width * info.height * 3), 4, 12))
 
 
 @contextmanager
@@ -118,8 +170,29 @@ def _opencv_threads(n: int):
 
 
 def build_assigner(info: VideoInfo, keyboard: KeyboardGeometry, track, assign: AssignParams) -> FingerAssigner:
-    """The fingertip scorer, built once and shared by the alignment and the assignment."""
+    """The fingertip scorer of the final track, built once and shared by the offset's refinement
+    and the assignment."""
     return FingerAssigner(track.landmarks, keyboard, info.fps, assign)
+
+
+def build_survey_assigner(info: VideoInfo, keyboard: KeyboardGeometry, survey, assign: AssignParams) -> FingerAssigner:
+    """The fingertip scorer of the survey's track, for the offset search."""
+    return FingerAssigner(survey.landmarks, keyboard, info.fps, assign)
+
+
+def find_survey_offset(info: VideoInfo, notes: Notes, survey_assigner: FingerAssigner, offset: float | None,
+                       audio: Path | None) -> alignment.Alignment:
+    """:func:`find_offset` on the survey's track."""
+    return find_offset(info, notes, survey_assigner, offset, audio)
+
+
+def refine_offset(notes: Notes, assigner: FingerAssigner, survey_alignment: alignment.Alignment,
+                  track: HandTrack) -> alignment.Alignment:
+    """The survey's offset refined on the final track (within two frames; a given one is kept);
+    after the motion tracker its track is the final one and its alignment stands."""
+    if track.sampling.get("plan") != "notes":
+        return survey_alignment
+    return alignment.refined(assigner, notes, survey_alignment)
 
 
 def find_offset(info: VideoInfo, notes: Notes, assigner: FingerAssigner, offset: float | None,
@@ -157,11 +230,18 @@ STAGES: tuple[Stage, ...] = (
     Stage("read-inputs", read_inputs, reads=("video", "midi"), adds=("info", "notes"), io=True),
     Stage("keyboard", find_keyboard, reads=("info", "notes", "keyboard_frames", "seed", "allow_unreliable_keyboard"),
           adds=("keyboard",)),
-    Stage("hands", track_hands, reads=("info", "keyboard", "frame_step", "tracker"), adds=("track",),
-          progress=True),
+    Stage("hands-survey", survey_hands, reads=("info", "keyboard", "frame_step", "tracker", "offset"),
+          adds=("survey",), progress=True),
+    Stage("survey-scorer", build_survey_assigner, reads=("info", "keyboard", "survey", "assign"),
+          adds=("survey_assigner",), cached=False),
+    Stage("align", find_survey_offset, reads=("info", "notes", "survey_assigner", "offset", "audio"),
+          adds=("survey_alignment",)),
+    Stage("hands", track_hands, reads=("info", "keyboard", "notes", "survey", "survey_alignment", "tracker"),
+          adds=("track",), progress=True),
     Stage("assigner", build_assigner, reads=("info", "keyboard", "track", "assign"), adds=("assigner",),
           cached=False),
-    Stage("align", find_offset, reads=("info", "notes", "assigner", "offset", "audio"), adds=("alignment",)),
+    Stage("refine-offset", refine_offset, reads=("notes", "assigner", "survey_alignment", "track"),
+          adds=("alignment",), cached=False),
     Stage("assign-fingers", assign_fingers, reads=("video_id", "notes", "assigner", "alignment"),
           adds=("assignment",)),
 )
