@@ -79,6 +79,13 @@ TrackEvery = Annotated[Optional[int], typer.Option(
          "on a survey of the hands and on the frames the notes' presses need")]
 
 
+ModelFrames = Annotated[Optional[str], typer.Option(
+    "--model-frames", metavar="<auto|notes|motion>", autocompletion=lambda: ["auto", "notes", "motion"],
+    help="where the landmark model runs: notes (a survey of the hands, then each note's press for the hand "
+         "over its key), motion (the motion tracker, as --track-every), auto (notes when --offset is given, "
+         "else motion; the default: docs/speed.md)")]
+
+
 MODES = ("improved", "paper")
 # a plain string shown with its choices (and completed from them): a wrong value is then apfd's one-line
 # error (from PipelineParams), not click's usage box

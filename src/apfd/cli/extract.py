@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
-from apfd.cli.common import FrameStep, ModeOption, TrackEvery, err, examples, one_line_errors, out
+from apfd.cli.common import FrameStep, ModelFrames, ModeOption, TrackEvery, err, examples, one_line_errors, out
 
 app = typer.Typer()
 
@@ -42,6 +42,7 @@ def extract(video: Annotated[Path, typer.Argument(help="performance video (top-d
                                                                  "OUT-clip.mp4")] = None,
             frame_step: FrameStep = 1,
             track_every: TrackEvery = None,
+            model_frames: ModelFrames = None,
             allow_unreliable_keyboard: Annotated[bool, typer.Option(
                 "--allow-unreliable-keyboard", help="go on when the keyboard fit fails verification "
                                                     "(video.json's keyboard.fit says so)")] = False,
@@ -53,7 +54,8 @@ def extract(video: Annotated[Path, typer.Argument(help="performance video (top-d
     from apfd.pipeline.run import extract_video
 
     inputs = VideoInputs.of(video, midi, video_id=video_id, audio=audio, offset=offset)
-    params = PipelineParams.of(mode, frame_step, track_every, allow_unreliable_keyboard=allow_unreliable_keyboard)
+    params = PipelineParams.of(mode, frame_step, track_every, model_frames,
+                               allow_unreliable_keyboard=allow_unreliable_keyboard)
     columns = (TextColumn("{task.description}"), BarColumn(), TaskProgressColumn(), TimeRemainingColumn())
     with Progress(*columns, console=err, transient=True) as bar:
         tasks: dict[str, int] = {}
