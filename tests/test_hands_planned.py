@@ -168,3 +168,15 @@ def test_note_planned_frames_with_no_offset_are_searched_on_the_survey_and_refin
     assert r.meta.hands["plan"] == "notes" and al["method"] == "video_search"
     assert abs(al["survey_offset_s"] - al["offset_s"]) <= 3.0 / r.meta.fps  # two frames, then quarter frames
     assert abs(al["offset_s"] - truth) <= 0.1
+
+
+def test_a_track_is_fingerprinted_by_its_content_not_its_track_ids_or_timings():
+    from apfd.fingerprint import fingerprint
+
+    params = TrackerParams()
+    a, _ = survey_of(still_hands(30), 30, params)
+    b, _ = survey_of(still_hands(30), 30, params)  # new tracks: new ids from the process-wide counter
+    b.timings = {k: v + 1.0 for k, v in b.timings.items()}
+    assert not np.array_equal(a.raw.owner, b.raw.owner) and fingerprint(a) == fingerprint(b)
+    b.landmarks[3, 0, 0, 0] += 1.0
+    assert fingerprint(a) != fingerprint(b)

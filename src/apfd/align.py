@@ -248,10 +248,10 @@ def estimate_drift(assigner: FingerAssigner, notes: Notes, offset: float, n_segm
 
 
 def refined(assigner: FingerAssigner, notes: Notes, survey: Alignment, radius_frames: int = 2) -> Alignment:
-    """``survey`` (found on the survey pass's track, whose anchors lie ``survey_every`` frames
-    apart) refined on the final track within +-``radius_frames`` frames, in frame steps, then quarter
-    frames, on the notes well inside the video. A given offset stays; the curve, margin and drift
-    stay the survey's (the final track's frames are where the survey's offset put the presses)."""
+    """``survey`` (found on the survey pass's track) refined on the final track within
+    +-``radius_frames`` frames, in frame steps, then quarter frames, on the notes well inside the
+    video. A given offset stays; the curve, margin and drift stay the survey's (the final track's
+    model frames are where the survey's offset put the presses)."""
     if survey.method == "given":
         return survey
     duration_s = assigner.n_frames / assigner.fps

@@ -56,11 +56,11 @@ def describe(value: Any) -> Any:
         return {str(k): describe(v) for k, v in sorted(value.items(), key=lambda kv: str(kv[0]))}
     if isinstance(value, (list, tuple)):
         return [describe(v) for v in value]
+    if hasattr(value, "fingerprint_parts"):  # what an object's content is (FingerAssigner, HandTrack)
+        return {"type": type(value).__name__, "parts": describe(value.fingerprint_parts())}
     if dataclasses.is_dataclass(value):
         fields = {f.name: describe(getattr(value, f.name)) for f in dataclasses.fields(value)}
         return {"type": type(value).__name__, **fields}
-    if hasattr(value, "fingerprint_parts"):  # an object built from other values (FingerAssigner)
-        return {"type": type(value).__name__, "parts": describe(value.fingerprint_parts())}
     if hasattr(value, "model_dump"):
         return describe(value.model_dump())
     raise TypeError(f"cannot fingerprint {type(value).__name__}")

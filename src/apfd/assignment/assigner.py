@@ -17,7 +17,6 @@ out of order).
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Literal
@@ -34,7 +33,10 @@ from apfd.midi import Notes
 from apfd.assignment.calibration import TipCalibration
 from apfd.assignment.calibration import estimate as estimate_calibration
 from apfd.assignment.decode import decode
+from apfd.assignment.features import (finger_extension, hand_disorder, narrow_parts, near_weights, relabel_hands,
+                                      tip_jitter)
 
+SPARSE_REACH = 1.5  # frames from a model frame at which a note's evidence reaches 0 (survey tracks)
 LOG_FLOOR = -12.0  # log-likelihood floor for the offset search (a fingertip ~5 sigma away)
 
 
@@ -160,11 +162,15 @@ class FingerAssigner:
     """Scores fingertips against notes; built once per video, reused per offset."""
 
     def __init__(self, landmarks: np.ndarray, keyboard: KeyboardGeometry, fps: float,
-                 params: AssignParams = AssignParams()):
+                 params: AssignParams = AssignParams(), model_frames: np.ndarray | None = None):
         self.params = params
         self.fps = float(fps)
         self.keyboard = keyboard
-        self._source = (landmarks, keyboard, self.fps, params)
+        self._source = (landmarks, keyboard, self.fps, params, model_frames)
+        #: [n_frames] with sparse model frames (a survey pass): how much a note whose onset falls on
+        #: each frame says in :meth:`fit`, 1 on a model frame, down to 0 at ``SPARSE_REACH`` frames
+        #: from one; None: every frame's fingertips are evidence
+        self.evidence_weight = None if model_frames is None else near_weights(model_frames, SPARSE_REACH)
         if params.hand_cues and params.rectified:
             landmarks = relabel_hands(landmarks, keyboard)
         tips = fingertips(landmarks, params.dip_blend)
@@ -317,6 +323,8 @@ class FingerAssigner:
         """
         targets = targets if targets is not None else key_targets(notes.pitch, self.keyboard, self.params)
         centre = np.rint((notes.onset + offset) * self.fps).astype(np.int64)
+        if self.evidence_weight is not None:
+            return self._sparse_fit(targets, centre)
         frames = centre[:, None] + np.array([-1, 0, 1])[None, :]
         valid = (frames >= 0) & (frames < self.n_frames)
         ll = self.log_likelihood(targets, np.clip(frames, 0, max(self.n_frames - 1, 0)))
@@ -324,87 +332,22 @@ class FingerAssigner:
         per_note = nearest @ np.array([0.25, 0.5, 0.25])
         return float(per_note[targets.on_keyboard].mean()) if targets.on_keyboard.any() else LOG_FLOOR
 
+    def _sparse_fit(self, targets: KeyTargets, centre: np.ndarray) -> float:
+        """:meth:`fit` where only some frames are the model's: each note's nearest fingertip at its
+        onset frame, weighted by how near a model frame that is (interpolated fingertips between
+        anchors 12 frames apart smear a press over half a second, and the plain mean then placed a
+        fast synthetic video's offset 2 s wrong); a note outside the video counts the floor at half
+        weight, so an offset covering more of the piece still wins."""
+        inside = (centre >= 0) & (centre < self.n_frames) & targets.on_keyboard
+        frames = np.clip(centre, 0, max(self.n_frames - 1, 0))
+        nearest = np.maximum(self.log_likelihood(targets, frames[:, None])[:, 0].max(axis=1), LOG_FLOOR)
+        w = np.where(inside, self.evidence_weight[frames], 0.0)
+        out = 0.5 * float((~inside & targets.on_keyboard).sum())
+        total = float(w.sum()) + out
+        return float((w @ nearest + LOG_FLOOR * out) / total) if total > 0 else LOG_FLOOR
+
     def frame_weights(self) -> np.ndarray:
         return 0.5 ** (np.arange(self.params.window_frames) / self.params.half_life_frames)
-
-
-def relabel_hands(landmarks: np.ndarray, keyboard: KeyboardGeometry, margin: float = 0.5) -> np.ndarray:
-    """[n_frames, 2, 21, >=2] with each frame's hands named by their shape, not the tracker's slot.
-
-    Seen from above with the palm down, a right hand's index knuckle lies left of its little
-    finger's, a left hand's right of it. At a crossing the tracker can follow the crossing hand in
-    the other's slot; a frame whose one seen hand has the other's shape (by ``margin`` white keys),
-    or whose two hands both have each other's, has its slots swapped."""
-    from apfd.hands.topology import INDEX_MCP, PINKY_MCP
-
-    lm = np.asarray(landmarks)
-    if len(lm) == 0:
-        return lm
-    knuckles = keyboard.to_rectified(lm[:, :, [INDEX_MCP, PINKY_MCP], :2].astype(np.float64))[..., 0]
-    span = knuckles[:, :, 1] - knuckles[:, :, 0]  # little minus index: > 0 right hand, < 0 left
-    looks = np.where(span > margin, 1, np.where(span < -margin, 0, -1))  # -1: unclear or unseen
-    seen = np.isfinite(span)
-    swap = ((looks[:, 0] == 1) & ~seen[:, 1]) | ((looks[:, 1] == 0) & ~seen[:, 0]) \
-        | ((looks[:, 0] == 1) & (looks[:, 1] == 0))
-    if not swap.any():
-        return lm
-    out = lm.copy()
-    out[swap] = lm[swap][:, ::-1]
-    return out
-
-
-def hand_disorder(x: np.ndarray, gap: float = 0.3) -> np.ndarray:
-    """[n_frames, 10] per hand (its five columns alike): the sum over neighbouring long fingers
-    (2-3, 3-4, 4-5) of how much closer than ``gap`` white keys, in the hand's order (the left's
-    fall with pitch, the right's rise), they lie; 0 where unseen."""
-    out = np.zeros(x.shape)
-    for h, direction in ((0, -1.0), (1, 1.0)):
-        long = x[:, 5 * h + 1:5 * h + 5]
-        d = direction * np.diff(long, axis=1)  # [n, 3]: > 0 in order
-        bad = np.nan_to_num(np.clip(gap - d, 0.0, None), nan=0.0).sum(axis=1)
-        out[:, 5 * h:5 * h + 5] = bad[:, None]
-    return out
-
-
-def tip_jitter(x: np.ndarray) -> np.ndarray:
-    """[n_frames, 10] how far each fingertip jumps at a frame (|dx|, 0 where a neighbour frame is
-    unknown): the smallest of its move from the frame before, its move to the frame after and its
-    distance from their midpoint. A finger arriving on its key or leaving it moves on one side
-    only, a hand gliding along the keys lies on the line between its neighbours; a landmark that
-    jumps for one frame does neither."""
-    if len(x) < 3:
-        return np.zeros(x.shape)
-    pad = np.full((1, x.shape[1]), np.nan)
-    prev = np.concatenate([pad, x[:-1]])
-    nxt = np.concatenate([x[1:], pad])
-    j = np.minimum(np.minimum(np.abs(x - prev), np.abs(nxt - x)), np.abs(x - 0.5 * (prev + nxt)))
-    return np.nan_to_num(j, nan=0.0)
-
-
-def finger_extension(landmarks: np.ndarray) -> np.ndarray:
-    """[n_frames, 10] tip-to-base distance of each finger (the thumb's CMC, the others' MCP) over
-    its median in the video: ~1 for a finger reaching the keys, well below for one tucked in."""
-    from apfd.hands.topology import FINGER_JOINTS
-
-    lm = np.asarray(landmarks, dtype=np.float64)
-    base = lm[:, :, [j[0] for j in FINGER_JOINTS], :2]
-    tip = lm[:, :, [j[-1] for j in FINGER_JOINTS], :2]
-    d = np.linalg.norm(tip - base, axis=-1).reshape(len(lm), N_FINGERS)
-    with np.errstate(all="ignore"), warnings.catch_warnings():  # a finger never seen: NaN
-        warnings.simplefilter("ignore", RuntimeWarning)
-        med = np.nanmedian(np.where(d > 0, d, np.nan), axis=0) if len(d) else np.full(N_FINGERS, np.nan)
-        return d / med[None, :]
-
-
-def narrow_parts(pitches: np.ndarray, layout) -> tuple[np.ndarray, np.ndarray]:
-    """Per note, the x range of its key's back part (between the black keys; a black key's own)."""
-    lo = np.full(len(pitches), -np.inf)
-    hi = np.full(len(pitches), np.inf)
-    for i, p in enumerate(np.asarray(pitches, dtype=np.int64)):
-        if layout.contains(int(p)):
-            poly = layout.polygon(int(p))
-            lo[i], hi[i] = poly[0, 0], poly[1, 0]
-    return lo, hi
 
 
 MAX_CHORD = 5  # larger chords (10**k joint states) keep their independent distributions

@@ -37,6 +37,10 @@ class HandTrack:
     #: landmark-model crops run to make this track; not saved
     crops: int = 0
 
+    def fingerprint_parts(self) -> tuple:
+        """The track's content for cache keys (``apfd.fingerprint``): not its timings."""
+        return (self.landmarks, self.scores, self.frame_seen, self.sampling, self.raw, self.crops)
+
     @classmethod
     def empty(cls, n_frames: int) -> "HandTrack":
         return cls(np.full((n_frames, 2, N_LANDMARKS, 3), np.nan, np.float32),
@@ -110,6 +114,18 @@ class RawTrack:
         self.scores = np.zeros((n_frames, 2), np.float32)
         self.owner = np.full((n_frames, 2), -1, np.int64)  # uid of the track, -1 = no hand
         self.ran = np.zeros((n_frames, 2), bool)  # the model looked for this slot's hand
+
+    def fingerprint_parts(self) -> tuple:
+        """The content for cache keys, with the tracks renumbered in order of first appearance (their
+        ids come from a process-wide counter, so the same video tracked twice has other ids)."""
+        flat = self.owner.ravel()
+        ids = flat[flat >= 0]
+        _, first = np.unique(ids, return_index=True)
+        order = ids[np.sort(first)]
+        canonical = np.full(flat.shape, -1, np.int64)
+        for k, uid in enumerate(order):
+            canonical[flat == uid] = k
+        return (self.landmarks, self.scores, canonical.reshape(self.owner.shape), self.ran)
 
     def record(self, frame: int, tracks: list[Track]) -> None:
         self.ran[frame] = True

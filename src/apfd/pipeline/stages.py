@@ -120,7 +120,7 @@ def track_hands(info: VideoInfo, keyboard: KeyboardGeometry, notes: Notes, surve
     """Hand landmarks for every frame (``HandTrack``): with note-planned model frames, the survey's
     track plus the landmark model on the first ``tracker.press_frames`` frames of every note's
     press at the survey's offset, for the hand(s) over its key (only those frames are decoded
-    where nothing else depends on them); after the motion tracker its track is the track."""
+    where nothing else depends on them). After the motion tracker its track is the track."""
     from apfd.hands.planned import planned_pass, press_plan
 
     if not survey.sampling.get("survey"):
@@ -176,8 +176,10 @@ def build_assigner(info: VideoInfo, keyboard: KeyboardGeometry, track, assign: A
 
 
 def build_survey_assigner(info: VideoInfo, keyboard: KeyboardGeometry, survey, assign: AssignParams) -> FingerAssigner:
-    """The fingertip scorer of the survey's track, for the offset search."""
-    return FingerAssigner(survey.landmarks, keyboard, info.fps, assign)
+    """The fingertip scorer of the survey's track, for the offset search: a survey's sparse model
+    frames are its only evidence (``FingerAssigner.evidence_weight``)."""
+    sparse = survey.raw.ran.any(axis=1) if survey.sampling.get("survey") and survey.raw is not None else None
+    return FingerAssigner(survey.landmarks, keyboard, info.fps, assign, model_frames=sparse)
 
 
 def find_survey_offset(info: VideoInfo, notes: Notes, survey_assigner: FingerAssigner, offset: float | None,
@@ -188,8 +190,8 @@ def find_survey_offset(info: VideoInfo, notes: Notes, survey_assigner: FingerAss
 
 def refine_offset(notes: Notes, assigner: FingerAssigner, survey_alignment: alignment.Alignment,
                   track: HandTrack) -> alignment.Alignment:
-    """The survey's offset refined on the final track (within two frames; a given one is kept);
-    after the motion tracker its track is the final one and its alignment stands."""
+    """The survey's offset refined on the final track (within two frames, then quarter frames; a
+    given one is kept); after the motion tracker the survey's alignment is the alignment."""
     if track.sampling.get("plan") != "notes":
         return survey_alignment
     return alignment.refined(assigner, notes, survey_alignment)
