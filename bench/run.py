@@ -1,12 +1,14 @@
 """`make bench`: where the time of `apfd extract` goes, measured as ratios in one run.
 
-For each video (the real Bach video when ../shared is present — also with `--track-every 1`,
-the landmark model on every frame, and `--frame-step 2` — and synthetic renders of 1x, 2x
-and 4x length) it runs `apfd extract` with no offset hint in a fresh process and
-reports wall time per stage (from video.json), frames/s, the real-time factor and peak
-RSS; in the same run it measures decode-only frames/s on the same file and, when the
-optional MediaPipe 0.10.14 environment exists (`make bench-mediapipe-env`), MediaPipe
-Hands' frames/s on the same frames. Then it times a 1,000-video dataset commit and a
+For each video (the real Bach video when ../shared is present — with no hint, with its
+offset given (note-planned model frames), with `--model-frames notes` and no hint, with
+`--track-every 1`, the landmark model on every frame, and with `--frame-step 2` — and synthetic
+renders of 1x, 2x and 4x length, each with no hint and with the offset given) it runs
+`apfd extract` in a fresh process and reports wall time per stage (from video.json), frames/s,
+the real-time factor, peak RSS, landmark crops per note and the share of frames and of
+(frame, hand) pairs the model saw; in the same run it measures decode-only frames/s on the same
+file and, when the optional MediaPipe 0.10.14 environment exists (`make bench-mediapipe-env`),
+MediaPipe Hands' frames/s on the same frames (Bach, synthetic 1x and 4x; its decoding included). Then it times a 1,000-video dataset commit and a
 polars query over it. Writes bench/out/report.json.
 """
 
@@ -84,6 +86,8 @@ def run_extract(video: Path, midi: Path, out: Path, extra: tuple[str, ...] = ())
 
 
 def mediapipe_fps(video: Path, max_frames: int) -> float | None:
+    """MediaPipe Hands' frames/s over the whole loop, its decoding included (as the extraction is
+    timed); None without .venv-mediapipe."""
     if not MP_PYTHON.exists():
         return None
     script = ROOT / "bench" / "mediapipe_hands.py"
@@ -92,6 +96,13 @@ def mediapipe_fps(video: Path, max_frames: int) -> float | None:
         print(f"  mediapipe failed: {r.stderr[-300:]}")
         return None
     return float(json.loads(r.stdout.strip().splitlines()[-1])["fps"])
+
+
+def true_offset(video: Path) -> str:
+    """The offset a synthetic render's meta.json records, or the hand-set one of Bach's."""
+    meta = json.loads((video.parent / "meta.json").read_text())
+    off = meta.get("midi_to_video_offset_s", meta.get("alignment", {}).get("midi_to_video_offset_s"))
+    return f"{float(off):.3f}"
 
 
 def synthetic(seconds: float, seed: int) -> tuple[Path, Path]:
@@ -120,7 +131,8 @@ def landmark_model_ms(frames: int = 200) -> dict[str, float]:
     return out
 
 
-def bench_video(name: str, video: Path, midi: Path, mp_frames: int, extra: tuple[str, ...] = ()) -> dict:
+def bench_video(name: str, video: Path, midi: Path, mp_frames: int, extra: tuple[str, ...] = (),
+                mp: float | None = None) -> dict:
     print(f"- {name} {' '.join(extra)}".rstrip())
     dec_fps, n = decode_fps(video)
     with tempfile.TemporaryDirectory() as tmp:
@@ -132,8 +144,12 @@ def bench_video(name: str, video: Path, midi: Path, mp_frames: int, extra: tuple
            "realtime_factor": round(duration / r["wall_s"], 2), "peak_rss_mb": round(r["peak_rss_mb"]),
            "decode_fps": round(dec_fps, 1), "stages_s": meta["timings_s"],
            "offset_s": meta["midi_to_video_offset_s"], "alignment": meta["alignment_method"],
-           "model_frame_share": meta["hands"].get("model_frame_share", 1.0)}
-    mp = mediapipe_fps(video, mp_frames) if mp_frames else None
+           "model_frame_share": meta["hands"].get("model_frame_share", 1.0),
+           "model_hand_share": meta["hands"].get("model_hand_share"),
+           "landmark_crops": meta["hands"].get("landmark_crops"),
+           "crops_per_note": round(meta["hands"].get("landmark_crops", 0) / max(meta["n_notes"], 1), 2),
+           "plan": meta["hands"].get("plan", "motion")}
+    mp = mediapipe_fps(video, mp_frames) if mp_frames else mp
     row["mediapipe_hands_fps"] = round(mp, 1) if mp else None
     row["speedup_vs_mediapipe"] = round(row["fps"] / mp, 2) if mp else None
     row["pipeline_vs_decode"] = round(row["fps"] / dec_fps, 3)
@@ -194,21 +210,25 @@ def main() -> None:
     print(f"- landmark model alone: {floor['one_crop_ms']} ms for one crop, {floor['two_crops_ms']} ms for two "
           f"at once ({1e3 / floor['two_crops_ms']:.1f} frames/s with both hands)")
     bach = SHARED / "pianoray-bach"
+    rows = report["videos"]
     if (bach / "video.mp4").is_file():
         report["decode_cpu_ms"] = cpu = decode_cpu_ms(bach / "video.mp4")
         print(f"- decoding Bach, ms of CPU a frame: the pipeline's decoder {cpu['pyav_one_thread']} "
               f"(+ {cpu['bgr_conversion']} for each frame the tracker looks at); OpenCV's reader with one "
               f"FFmpeg thread {cpu['opencv_one_thread']}, with FFmpeg's pool {cpu['opencv_ffmpeg_pool']}")
-        report["videos"].append(bench_video("pianoray-bach", bach / "video.mp4", bach / "midi.mid", 10**6))
-        report["videos"].append(bench_video("pianoray-bach", bach / "video.mp4", bach / "midi.mid", 0,
-                                            ("--track-every", "1")))
-        report["videos"].append(bench_video("pianoray-bach", bach / "video.mp4", bach / "midi.mid", 0,
-                                            ("--frame-step", "2")))
+        v, m = bach / "video.mp4", bach / "midi.mid"
+        rows.append(bench_video("pianoray-bach", v, m, 10**6))
+        mp = rows[-1]["mediapipe_hands_fps"]
+        for extra in (("--offset", true_offset(v)), ("--model-frames", "notes"), ("--track-every", "1"),
+                      ("--frame-step", "2")):
+            rows.append(bench_video("pianoray-bach", v, m, 0, extra, mp=mp))
     else:
         print(f"Bach video not found under {SHARED}: skipped")
     for mult in (1, 2, 4):
         video, midi = synthetic(20.0 * mult, seed=11)
-        report["videos"].append(bench_video(f"synthetic-{mult}x", video, midi, 500 if mult == 1 else 0))
+        rows.append(bench_video(f"synthetic-{mult}x", video, midi, 10**6 if mult in (1, 4) else 0))
+        mp = rows[-1]["mediapipe_hands_fps"]
+        rows.append(bench_video(f"synthetic-{mult}x", video, midi, 0, ("--offset", true_offset(video)), mp=mp))
     report["dataset"] = bench_dataset()
     (OUT / "report.json").write_text(json.dumps(report, indent=2))
     print_table(report)
@@ -216,17 +236,20 @@ def main() -> None:
 
 
 def print_table(report: dict) -> None:
-    print("\n| video | options | frames | wall | frames/s | real time | peak RSS | decode only | MediaPipe Hands "
-          "| vs MediaPipe | model frames | hands: landmarks / palm / decode wait |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("\n| video | options | model frames from | frames | wall | frames/s | real time | peak RSS | decode only "
+          "| MediaPipe Hands | vs MediaPipe | crops a note | model frames / (frame, hand) pairs "
+          "| hands: landmarks / palm / decode wait |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in report["videos"]:
         st = r["stages_s"]
         mp = f"{r['mediapipe_hands_fps']} fps" if r["mediapipe_hands_fps"] else "-"
         vs = f"{r['speedup_vs_mediapipe']}x" if r["speedup_vs_mediapipe"] else "-"
-        parts = " / ".join(f"{st.get('hands.' + k, 0):.1f} s" for k in ("landmarks", "palm", "decode"))
-        print(f"| {r['video']} | {r['options'] or '-'} | {r['frames']} | {r['wall_s']} s | {r['fps']} | "
+        parts = " / ".join(f"{st.get('hands.' + k, 0) + st.get('hands.survey.' + k, 0):.1f} s"
+                           for k in ("landmarks", "palm", "decode"))
+        pairs = f"{r['model_hand_share']:.2f}" if r.get("model_hand_share") is not None else "-"
+        print(f"| {r['video']} | {r['options'] or '-'} | {r['plan']} | {r['frames']} | {r['wall_s']} s | {r['fps']} | "
               f"{r['realtime_factor']}x | {r['peak_rss_mb']} MB | {r['decode_fps']} fps | {mp} | {vs} | "
-              f"{r['model_frame_share']:.2f} | {parts} |")
+              f"{r['crops_per_note']} | {r['model_frame_share']:.2f} / {pairs} | {parts} |")
 
 
 if __name__ == "__main__":
