@@ -1,9 +1,10 @@
 """`make bench`: where the time of `apfd extract` goes, measured as ratios in one run.
 
-For each video (the real Bach video when ../shared is present — with no hint, with its
-offset given (note-planned model frames), with `--model-frames notes` and no hint, with
+For each video (the real Bach video when ../shared is present — with no hint, with
+`--model-frames notes` (note-planned model frames) with no hint and with the offset given, with
 `--track-every 1`, the landmark model on every frame, and with `--frame-step 2` — and synthetic
-renders of 1x, 2x and 4x length, each with no hint and with the offset given) it runs
+renders of 1x, 2x and 4x length, each with no hint and with note-planned frames with no hint and
+with the offset given) it runs
 `apfd extract` in a fresh process and reports wall time per stage (from video.json), frames/s,
 the real-time factor, peak RSS, landmark crops per note and the share of frames and of
 (frame, hand) pairs the model saw; in the same run it measures decode-only frames/s on the same
@@ -219,8 +220,8 @@ def main() -> None:
         v, m = bach / "video.mp4", bach / "midi.mid"
         rows.append(bench_video("pianoray-bach", v, m, 10**6))
         mp = rows[-1]["mediapipe_hands_fps"]
-        for extra in (("--offset", true_offset(v)), ("--model-frames", "notes"), ("--track-every", "1"),
-                      ("--frame-step", "2")):
+        for extra in (("--model-frames", "notes"), ("--offset", true_offset(v), "--model-frames", "notes"),
+                      ("--track-every", "1"), ("--frame-step", "2")):
             rows.append(bench_video("pianoray-bach", v, m, 0, extra, mp=mp))
     else:
         print(f"Bach video not found under {SHARED}: skipped")
@@ -228,7 +229,8 @@ def main() -> None:
         video, midi = synthetic(20.0 * mult, seed=11)
         rows.append(bench_video(f"synthetic-{mult}x", video, midi, 10**6 if mult in (1, 4) else 0))
         mp = rows[-1]["mediapipe_hands_fps"]
-        rows.append(bench_video(f"synthetic-{mult}x", video, midi, 0, ("--offset", true_offset(video)), mp=mp))
+        for extra in (("--model-frames", "notes"), ("--offset", true_offset(video), "--model-frames", "notes")):
+            rows.append(bench_video(f"synthetic-{mult}x", video, midi, 0, extra, mp=mp))
     report["dataset"] = bench_dataset()
     (OUT / "report.json").write_text(json.dumps(report, indent=2))
     print_table(report)

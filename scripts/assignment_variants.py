@@ -56,12 +56,12 @@ SIGMA_SCALES = (1.0, 0.75, 0.5, 0.35, 0.25)  # calibration_scale: the output Gau
 
 def prepared(name: str, seconds: float):
     d, offset = render_case(ROOT / "data" / "variants", name, seconds)
-    return (d, *tracked(d / "video.mp4", d / "midi.mid", d / "hands-notes.npz", offset), offset)
+    return (d, *tracked(d / "video.mp4", d / "midi.mid", d / "hands.npz", offset), offset)
 
 
 def tracked(video: Path, midi: Path, track_file: Path, offset: float):
-    """Inputs, keyboard and hands of a video (the default tracker, its presses planned at the true
-    ``offset``; the hands saved once in ``track_file``)."""
+    """Inputs, keyboard and hands of a video (the default tracker; note-planned frames would plan
+    the presses at the true ``offset``; the hands saved once in ``track_file``)."""
     info, notes = stages.read_inputs(video, midi)
     kb = stages.find_keyboard(info, notes, KEYBOARD_FRAMES, 0)
     if not track_file.is_file():
@@ -76,7 +76,7 @@ def bach():
         return None
     d = ROOT / "data" / "variants" / "bach"
     d.mkdir(parents=True, exist_ok=True)
-    return (*tracked(src / "video.mp4", src / "midi.mid", d / "hands-notes.npz", -6.089), -6.089,
+    return (*tracked(src / "video.mp4", src / "midi.mid", d / "hands.npz", -6.089), -6.089,
             load_fingering(src / "fingering.jsonl"))
 
 

@@ -72,8 +72,7 @@ def metrics(table, truth: pl.DataFrame) -> dict:
 def load_case(name: str, tracker: TrackerParams):
     """The case's inputs, its true keyboard (meta.json: the suite measures the assignment, not the
     keyboard detection), the tracked hands with landmark noise, the truth. The hands are cached per
-    tracker setting: hands.npz for the motion tracker (``--tracker motion``, the default before
-    note-planned frames), hands-notes-P-M.npz for note-planned frames (P press frames, cover margin M), planned
+    tracker setting: hands.npz for the motion tracker (the default), hands-notes-P-M.npz for note-planned frames (P press frames, cover margin M), planned
     at the true offset."""
     seed = HARD_SUITE[name][0]
     d, offset = render_hard_case(ROOT / "data" / "hard", name)
@@ -124,8 +123,8 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--only", nargs="*", default=None)
     ap.add_argument("--search", action="store_true")
-    ap.add_argument("--tracker", choices=("notes", "motion"), default="notes",
-                    help="note-planned model frames (the default) or the motion tracker (the default before)")
+    ap.add_argument("--tracker", choices=("motion", "notes"), default="motion",
+                    help="the motion tracker (the default) or note-planned model frames")
     ap.add_argument("--press-frames", type=int, default=TrackerParams().press_frames)
     args = ap.parse_args()
     names = args.only or list(HARD_SUITE)

@@ -162,8 +162,9 @@ def test_extract_key_depends_on_the_tracker_step(tmp_path) -> None:
     def key(track_every):
         return extract_key(files, entry, PipelineParams.of(track_every=track_every), None)
 
-    assert key(None) == extract_key(files, entry, PipelineParams(), None)
-    assert key(None) != key(3)  # the default plans from the notes where the offset is given
+    assert key(None) == key(3)  # the default is every 3rd frame
     assert key(1) != key(3)
+    notes = extract_key(files, entry, PipelineParams.of(model_frames="notes"), None)
+    assert notes != key(None)
     with pytest.raises(InputError, match="track_every"):
         key(0)

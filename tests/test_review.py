@@ -248,7 +248,7 @@ def test_every_command_has_help_with_an_example() -> None:
         return " ".join(runner.invoke(app, [name, "--help"], terminal_width=200).output.replace("│", " ").split())
 
     build = help_of("build")
-    assert "<improved|paper>" in build and "(3: the default before note planning;" in build and "APFD_CATALOG" in build and "--quiet" in build
+    assert "<improved|paper>" in build and "(default: 3;" in build and "APFD_CATALOG" in build and "--quiet" in build
     refresh = help_of("refresh")
     assert "--mode" in refresh and "./catalog.yaml when it exists" in refresh
     r = runner.invoke(app, ["--version"])

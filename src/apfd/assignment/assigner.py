@@ -323,21 +323,23 @@ class FingerAssigner:
         """
         targets = targets if targets is not None else key_targets(notes.pitch, self.keyboard, self.params)
         centre = np.rint((notes.onset + offset) * self.fps).astype(np.int64)
-        if self.evidence_weight is not None:
-            return self._sparse_fit(targets, centre)
         frames = centre[:, None] + np.array([-1, 0, 1])[None, :]
         valid = (frames >= 0) & (frames < self.n_frames)
         ll = self.log_likelihood(targets, np.clip(frames, 0, max(self.n_frames - 1, 0)))
         nearest = np.where(valid, np.maximum(ll.max(axis=2), LOG_FLOOR), LOG_FLOOR)  # [n, 3]
         per_note = nearest @ np.array([0.25, 0.5, 0.25])
-        return float(per_note[targets.on_keyboard].mean()) if targets.on_keyboard.any() else LOG_FLOOR
+        dense = float(per_note[targets.on_keyboard].mean()) if targets.on_keyboard.any() else LOG_FLOOR
+        if self.evidence_weight is None:
+            return dense
+        return 0.5 * dense + 0.5 * self._sparse_fit(targets, centre)
 
     def _sparse_fit(self, targets: KeyTargets, centre: np.ndarray) -> float:
-        """:meth:`fit` where only some frames are the model's: each note's nearest fingertip at its
-        onset frame, weighted by how near a model frame that is (interpolated fingertips between
-        anchors 12 frames apart smear a press over half a second, and the plain mean then placed a
-        fast synthetic video's offset 2 s wrong); a note outside the video counts the floor at half
-        weight, so an offset covering more of the piece still wins."""
+        """The half of :meth:`fit` where only some frames are the model's (a survey): each note's
+        nearest fingertip at its onset frame, weighted by how near a model frame that is. Fingertips
+        interpolated between anchors 12 frames apart smear a press over half a second: alone they
+        placed a fast synthetic video's offset 2 s wrong, the model frames alone a dim one 0.33 s;
+        the two halves together were within 3 frames on all six (docs/speed.md). A note outside
+        the video counts the floor at half weight, so an offset covering more of the piece wins."""
         inside = (centre >= 0) & (centre < self.n_frames) & targets.on_keyboard
         frames = np.clip(centre, 0, max(self.n_frames - 1, 0))
         nearest = np.maximum(self.log_likelihood(targets, frames[:, None])[:, 0].max(axis=1), LOG_FLOOR)

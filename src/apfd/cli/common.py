@@ -73,17 +73,14 @@ FrameStep = Annotated[int, typer.Option("--frame-step", min=1, max=10,
                                              "between (faster, less exact: docs/speed.md)")]
 TrackEvery = Annotated[Optional[int], typer.Option(
     "--track-every", min=1, max=10,
-    help="use the motion tracker instead of note-planned model frames: it steps on every n-th frame "
-         "and runs the landmark model between only where a hand moved, came or went (3: the default "
-         "before note planning; 1: the model on every frame; docs/speed.md). Default: the model runs "
-         "on a survey of the hands and on the frames the notes' presses need")]
-
+    help="the hand tracker steps on every n-th frame and runs the landmark model between only where "
+         "a hand moved, came or went (default: 3; 1: the model on every frame; docs/speed.md)")]
 
 ModelFrames = Annotated[Optional[str], typer.Option(
-    "--model-frames", metavar="<auto|notes|motion>", autocompletion=lambda: ["auto", "notes", "motion"],
-    help="where the landmark model runs: notes (a survey of the hands, then each note's press for the hand "
-         "over its key), motion (the motion tracker, as --track-every), auto (notes when --offset is given, "
-         "else motion; the default: docs/speed.md)")]
+    "--model-frames", metavar="<motion|notes>", autocompletion=lambda: ["motion", "notes"],
+    help="where the landmark model runs: motion (the default: the tracker above) or notes (a survey of the "
+         "hands, then each note's onset frame for the hand over its key: 1.4x faster on the real video, "
+         "0.6 % fewer notes right on the synthetic suite; docs/speed.md)")]
 
 
 MODES = ("improved", "paper")

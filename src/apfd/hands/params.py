@@ -38,10 +38,9 @@ class TrackerParams:
     #: anchor needs are not even decoded where nothing depends on them) and the offset is found from it;
     #: a second pass runs the landmark model on the first ``press_frames`` frames of each note's
     #: press, for the hand(s) within ``cover_margin`` white keys of its key. ``model_frames``:
-    #: "notes" for that, "motion" for the motion tracker above on every frame it is given
-    #: (``--track-every``), "auto" (the default) for notes when the offset is given and motion
-    #: otherwise: a survey 12 frames apart placed the offset 2 s wrong on a fast synthetic video
-    model_frames: str = "auto"
+    #: "notes" for that (``--model-frames notes``), "motion" (the default) for the motion tracker
+    #: above; notes lost 0.6 % of the synthetic suite's notes with the offset given (docs/speed.md)
+    model_frames: str = "motion"
     survey_every: int = 12
     #: the survey looks between its anchors where a wrist or fingertip moved more than this many
     #: white keys (the motion tracker's ``fill_motion``, coarser)
@@ -60,12 +59,10 @@ def survey_params(params: TrackerParams) -> TrackerParams:
     return replace(params, anchor_every=params.survey_every, stretch=1, fill_motion=params.survey_motion)
 
 
-MODEL_FRAMES = ("auto", "notes", "motion")
+MODEL_FRAMES = ("motion", "notes")
 
 
-def plans_notes(params: TrackerParams, frame_step: int, offset: float | None) -> bool:
-    """Whether the landmark model's frames are planned from the notes (see ``model_frames``;
-    never with a frame step above 1)."""
-    if frame_step != 1:
-        return False
-    return params.model_frames == "notes" or (params.model_frames == "auto" and offset is not None)
+def plans_notes(params: TrackerParams, frame_step: int) -> bool:
+    """Whether the landmark model's frames are planned from the notes (``model_frames``; never with
+    a frame step above 1)."""
+    return params.model_frames == "notes" and frame_step == 1

@@ -88,13 +88,15 @@ class PipelineParams:
 
 
 def tracker_params(track_every: int | None = None, model_frames: str | None = None) -> TrackerParams:
-    """The tracker's defaults (note-planned model frames when the offset is given), the motion
-    tracker stepping on every ``track_every``-th frame (1: the model on every frame), or the
-    ``model_frames`` named (auto, notes, motion)."""
+    """The tracker's defaults (the motion tracker), the motion tracker stepping on every
+    ``track_every``-th frame (1: the model on every frame), or note-planned frames
+    (``model_frames`` "notes")."""
     if model_frames is not None and model_frames not in MODEL_FRAMES:
         raise InputError(f"model_frames must be one of {', '.join(MODEL_FRAMES)}, not {model_frames!r}")
+    if model_frames == "notes" and track_every is not None:
+        raise InputError("track_every sets the motion tracker: it does not go with model_frames notes")
     if track_every is None:
-        return TrackerParams(model_frames=model_frames or "auto")
+        return TrackerParams(model_frames=model_frames or "motion")
     if not 1 <= int(track_every) <= MAX_STEP:
         raise InputError(f"track_every must be 1-{MAX_STEP}, not {track_every}")
-    return TrackerParams(anchor_every=int(track_every), model_frames=model_frames or "motion")
+    return TrackerParams(anchor_every=int(track_every))

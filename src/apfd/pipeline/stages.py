@@ -89,17 +89,17 @@ def find_keyboard(info: VideoInfo, notes: Notes, keyboard_frames: int, seed: int
 
 
 def survey_hands(info: VideoInfo, keyboard: KeyboardGeometry, frame_step: int, tracker: TrackerParams,
-                 offset: float | None = None, progress: Progress | None = None) -> HandTrack:
-    """Both hands over the whole video. With note-planned model frames (the default): the survey
+                 progress: Progress | None = None) -> HandTrack:
+    """Both hands over the whole video. With note-planned model frames (``--model-frames notes``): the survey
     pass, anchors ``tracker.survey_every`` frames apart, the frames no anchor needs left undecoded
     where nothing depends on them; the offset is found from it and :func:`track_hands` adds the
-    presses (``plans_notes``: by default when the offset is given). Otherwise the motion tracker's
+    presses. Otherwise (the default) the motion tracker's
     final track: it sees every ``frame_step``-th frame (and calls the models on the ones its
     ``TrackerParams`` pick), the frames between interpolated."""
     from apfd.hands.params import plans_notes, survey_params
     from apfd.hands.track import track_video
 
-    planned = plans_notes(tracker, frame_step, offset)
+    planned = plans_notes(tracker, frame_step)
     stage = "hands-survey" if planned else "hands"
     report = (lambda done: progress(stage, done, info.n_frames)) if progress else None
     if planned:
@@ -138,7 +138,7 @@ def hands_and_alignment(info: VideoInfo, keyboard: KeyboardGeometry, notes: Note
                         assign: AssignParams = AssignParams()) -> tuple[HandTrack, alignment.Alignment]:
     """The hand stages in order (survey, offset, planned pass, refined offset), for the scripts and
     experiments that want a video's hands without the rest of the pipeline."""
-    survey = survey_hands(info, keyboard, frame_step, tracker, offset)
+    survey = survey_hands(info, keyboard, frame_step, tracker)
     coarse = find_survey_offset(info, notes, build_survey_assigner(info, keyboard, survey, assign), offset, audio)
     track = track_hands(info, keyboard, notes, survey, coarse, tracker)
     return track, refine_offset(notes, build_assigner(info, keyboard, track, assign), coarse, track)
@@ -232,8 +232,8 @@ STAGES: tuple[Stage, ...] = (
     Stage("read-inputs", read_inputs, reads=("video", "midi"), adds=("info", "notes"), io=True),
     Stage("keyboard", find_keyboard, reads=("info", "notes", "keyboard_frames", "seed", "allow_unreliable_keyboard"),
           adds=("keyboard",)),
-    Stage("hands-survey", survey_hands, reads=("info", "keyboard", "frame_step", "tracker", "offset"),
-          adds=("survey",), progress=True),
+    Stage("hands-survey", survey_hands, reads=("info", "keyboard", "frame_step", "tracker"), adds=("survey",),
+          progress=True),
     Stage("survey-scorer", build_survey_assigner, reads=("info", "keyboard", "survey", "assign"),
           adds=("survey_assigner",), cached=False),
     Stage("align", find_survey_offset, reads=("info", "notes", "survey_assigner", "offset", "audio"),
