@@ -79,7 +79,7 @@ TrackEvery = Annotated[Optional[int], typer.Option(
 ModelFrames = Annotated[Optional[str], typer.Option(
     "--model-frames", metavar="<motion|notes>", autocompletion=lambda: ["motion", "notes"],
     help="where the landmark model runs: motion (the default: the tracker above) or notes (a survey of the "
-         "hands, then each note's onset frame for the hand over its key: 1.4x faster on the real video, "
+         "hands, then each note's onset frame for the hand over its key: 1.2-1.5x faster on the real video, "
          "0.6 % fewer notes right on the synthetic suite; docs/speed.md)")]
 
 
