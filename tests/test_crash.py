@@ -89,11 +89,12 @@ def test_killed_build_reruns_from_cache_and_commits_once(samples, tmp_path):
     log = (tmp_path / "rerun.log").read_text()
     assert rc == 0, log[-3000:]
     a, c = SAMPLES[0][0], SAMPLES[-1][0]
-    for stage in ("read-inputs", "keyboard", "hands", "align", "assign-fingers"):
+    for stage in ("read-inputs", "keyboard", "hands-survey", "align", "hands", "assign-fingers"):
         assert f"Task run '{stage}[{a}]' - Finished in state Cached" in log, (stage, log[-3000:])
-    assert f"Task run 'hands[{c}]' - Finished in state Completed" in log  # not started before the kill
+    assert f"Task run 'hands-survey[{c}]' - Finished in state Completed" in log  # not started before the kill
     again = json.loads(first.read_text())
-    assert again["timings_s"]["hands"] < first_run["timings_s"]["hands"]
+    # the tracking (the motion tracker's, in hands-survey) was read back, not run again
+    assert again["timings_s"]["hands-survey"] < first_run["timings_s"]["hands-survey"]
     assert {k: v for k, v in again.items() if k != "timings_s"} == {k: v for k, v in first_run.items()
                                                                     if k != "timings_s"}
     rows_exactly_once(dataset, [s[0] for s in SAMPLES])
