@@ -113,7 +113,7 @@ def test_extract_flow_writes_contract_files_and_hits_the_cache_on_rerun(prefect_
     every = extract(out_dir=tmp_path / "every", track_every=1, **kwargs)
     assert len(hands) == 2 and every["hands"]["track_every"] == 1 and every["hands"]["model_frame_share"] == 1.0
     assert every["hands"]["model_hand_share"] == 1.0 and "plan" not in every["hands"]
-    assert meta["hands"]["track_every"] == 3 and meta["hands"]["model_frame_share"] < 1.0  # no offset: motion
+    assert meta["hands"]["track_every"] == 3 and meta["hands"]["model_frame_share"] < 1.0  # the motion tracker
     assert 0 < meta["hands"]["landmark_crops"] < every["hands"]["landmark_crops"]
 
 
