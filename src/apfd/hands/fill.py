@@ -15,8 +15,8 @@ import numpy as np
 from apfd.hands.detect import Hand, HandDetector
 from apfd.hands.params import TrackerParams
 from apfd.hands.result import LEFT, RIGHT, HandTrack, RawTrack
-from apfd.hands.roi import Roi, box_from_landmarks, roi_from_landmarks
-from apfd.hands.slots import same_hand
+from apfd.hands.roi import Roi, roi_from_landmarks
+from apfd.hands.slots import without_other_slots
 from apfd.hands.topology import MOTION_POINTS
 from apfd.video import as_bgr
 
@@ -115,23 +115,13 @@ class Filler:
     def _without_other_slots(self, looks: _Looks, found: list[Hand | None]) -> list[Hand | None]:
         """``found`` with None where a look's hand is the one the other slot holds in that frame
         (from an anchor, or a better-scored look of the same batch)."""
-        found = list(found)
-        by_frame: dict[tuple[int, int], int] = {(m, s): i for i, (m, s, *_rest) in enumerate(looks.targets)}
-        iou = self.params.same_hand_iou
-        for i, (m, s, *_rest) in enumerate(looks.targets):
-            hand = found[i]
-            if hand is None:
-                continue
-            j = by_frame.get((m, 1 - s))
-            if j is not None and found[j] is not None:
-                if same_hand(hand, found[j], iou) and (hand.score, -i) < (found[j].score, -j):
-                    found[i] = None
-            elif j is None and self.raw.owner[m, 1 - s] >= 0:
-                lm = self.raw.landmarks[m, 1 - s]
-                other = Hand("", 1.0, box_from_landmarks(lm, self.det_box_margin), lm.astype(np.float32), 0.5, 1.0)
-                if same_hand(hand, other, iou):
-                    found[i] = None
-        return found
+        raw = self.raw
+
+        def held(m: int, s: int) -> np.ndarray | None:
+            return raw.landmarks[m, s] if raw.owner[m, s] >= 0 else None
+
+        return without_other_slots([(m, s) for m, s, *_rest in looks.targets], found, held,
+                                   self.params.same_hand_iou, self.det_box_margin)
 
     def finish(self) -> None:
         """Bisect the gaps still open to the end (after the last anchor)."""

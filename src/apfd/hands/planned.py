@@ -16,11 +16,11 @@ from collections.abc import Callable, Iterable
 
 import numpy as np
 
-from apfd.hands.detect import Hand, HandDetector
+from apfd.hands.detect import HandDetector
 from apfd.hands.params import TrackerParams
 from apfd.hands.result import LEFT, RIGHT, HandTrack, RawTrack
-from apfd.hands.roi import Roi, box_from_landmarks, roi_from_landmarks
-from apfd.hands.slots import same_hand
+from apfd.hands.roi import Roi, roi_from_landmarks
+from apfd.hands.slots import without_other_slots
 from apfd.hands.smoothing import smooth
 from apfd.hands.track import crops_run
 from apfd.keyboard.geometry import KeyboardGeometry
@@ -71,7 +71,7 @@ def planned_pass(frames: Iterable[tuple[int, np.ndarray | LazyFrame]], plan: Pre
     if survey.raw is None:
         raise ValueError("the survey track has no raw landmarks to add to")
     det = detector if detector is not None else HandDetector()
-    raw = _copy(survey.raw)
+    raw = survey.raw.copy()
     owner = _owners(raw)
     clock = {"decode": 0.0, "convert": 0.0, "landmarks": 0.0}
     batch: list[tuple[int, int, np.ndarray, Roi]] = []
@@ -118,35 +118,17 @@ def _look(det: HandDetector, batch: list[tuple[int, int, np.ndarray, Roi]], surv
     if not batch:
         return
     found = det.follow_many([(image, roi) for _, _, image, roi in batch])
-    found = _without_other_hand(batch, found, survey, params, float(getattr(det, "box_margin", 0.05)))
+
+    def held(f: int, s: int) -> np.ndarray | None:
+        lm = survey.landmarks[f, s]
+        return lm if np.isfinite(lm).all() else None
+
+    found = without_other_slots([(f, s) for f, s, _, _ in batch], found, held, params.same_hand_iou,
+                                float(getattr(det, "box_margin", 0.05)))
     for (f, s, _, _), hand in zip(batch, found):
         if hand is not None:
             raw.ran[f, s] = True
             raw.set(f, s, hand, int(owner[f, s]))
-
-
-def _without_other_hand(batch: list[tuple[int, int, np.ndarray, Roi]], found: list[Hand | None], survey: HandTrack,
-                        params: TrackerParams, box_margin: float) -> list[Hand | None]:
-    """None where a look found the hand the other slot holds in that frame (looked at in the same
-    batch with a better score, or in the survey)."""
-    found = list(found)
-    at = {(f, s): k for k, (f, s, _, _) in enumerate(batch)}
-    for k, (f, s, _, _) in enumerate(batch):
-        hand = found[k]
-        if hand is None:
-            continue
-        j = at.get((f, 1 - s))
-        if j is not None:
-            other = found[j]
-            if other is not None and same_hand(hand, other, params.same_hand_iou) and (hand.score, -k) < (other.score, -j):
-                found[k] = None
-            continue
-        lm = survey.landmarks[f, 1 - s]
-        if np.isfinite(lm).all():
-            other = Hand("", 1.0, box_from_landmarks(lm, box_margin), lm.astype(np.float32), 0.5, 1.0)
-            if same_hand(hand, other, params.same_hand_iou):
-                found[k] = None
-    return found
 
 
 def _owners(raw: RawTrack) -> np.ndarray:
@@ -170,12 +152,3 @@ def fill_between_model_frames(track: HandTrack, raw: RawTrack) -> None:
         for a, b in zip(seen[:-1], seen[1:]):
             if b - a > 1 and raw.owner[a, s] == raw.owner[b, s]:
                 track.fill_line(s, int(a), int(b))
-
-
-def _copy(raw: RawTrack) -> RawTrack:
-    out = RawTrack(len(raw.owner))
-    out.landmarks[:] = raw.landmarks
-    out.scores[:] = raw.scores
-    out.owner[:] = raw.owner
-    out.ran[:] = raw.ran
-    return out

@@ -127,6 +127,11 @@ class RawTrack:
             canonical[flat == uid] = k
         return (self.landmarks, self.scores, canonical.reshape(self.owner.shape), self.ran)
 
+    def copy(self) -> "RawTrack":
+        out = RawTrack(len(self.owner))
+        out.landmarks[:], out.scores[:], out.owner[:], out.ran[:] = self.landmarks, self.scores, self.owner, self.ran
+        return out
+
     def record(self, frame: int, tracks: list[Track]) -> None:
         self.ran[frame] = True
         for t in tracks:

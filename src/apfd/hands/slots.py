@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,6 +18,7 @@ import numpy as np
 from apfd.hands.detect import Hand, iou_matrix, right_score
 from apfd.hands.params import TrackerParams
 from apfd.hands.result import LEFT, RIGHT
+from apfd.hands.roi import box_from_landmarks
 from apfd.hands.topology import WRIST
 
 _TRACK_IDS = itertools.count()
@@ -54,6 +56,32 @@ def same_hand(a: Hand, b: Hand, iou: float) -> bool:
         return True
     x, y = b.landmarks[WRIST, :2]
     return bool(a.box[0] <= x <= a.box[2] and a.box[1] <= y <= a.box[3])
+
+
+def without_other_slots(keys: Sequence[tuple[int, int]], found: list[Hand | None],
+                        other: Callable[[int, int], np.ndarray | None], iou: float,
+                        box_margin: float) -> list[Hand | None]:
+    """``found`` (the hands of looks at the (frame, slot) ``keys``, one batch) with None where a
+    look's hand is the one the other slot holds in that frame: a better-scored look of the same
+    batch, or, where the other slot was not looked at, the landmarks ``other(frame, slot)`` gives
+    (None: no hand known there)."""
+    found = list(found)
+    at = {key: i for i, key in enumerate(keys)}
+    for i, (m, s) in enumerate(keys):
+        hand = found[i]
+        if hand is None:
+            continue
+        j = at.get((m, 1 - s))
+        if j is not None:
+            if found[j] is not None and same_hand(hand, found[j], iou) and (hand.score, -i) < (found[j].score, -j):
+                found[i] = None
+            continue
+        lm = other(m, 1 - s)
+        if lm is not None:
+            held = Hand("", 1.0, box_from_landmarks(lm, box_margin), lm.astype(np.float32), 0.5, 1.0)
+            if same_hand(hand, held, iou):
+                found[i] = None
+    return found
 
 
 def assign_slots(tracks: list[Track], state: TrackState, frame: int, params: TrackerParams) -> None:
