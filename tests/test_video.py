@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from apfd.errors import InputError
-from apfd.video import (LazyFrame, as_bgr, cheap_sample_indices, decode_cost, iter_frames, iter_lazy_frames,
-                        keyframe_indices, probe, read_frames, sample_frame_indices)
+from apfd.sparse_decode import cheap_sample_indices, decode_cost, keyframe_indices, read_frames, sample_frame_indices
+from apfd.video import LazyFrame, as_bgr, iter_frames, iter_lazy_frames, probe
 
 
 def test_strided_iteration_yields_the_same_frames(sample_dir) -> None:

@@ -116,7 +116,8 @@ def keyboard(source: Annotated[Path, typer.Argument(help="a video or an image")]
         frame = load_image(source)
         geometry = detect_keyboard([frame], allow_unreliable=allow_unreliable_keyboard)
     else:
-        from apfd.video import probe, read_frames
+        from apfd.sparse_decode import read_frames
+        from apfd.video import probe
 
         geometry = detect_keyboard_in_video(source, allow_unreliable=allow_unreliable_keyboard)
         frame = next(iter(read_frames(source, [probe(source).n_frames // 2]).values()))

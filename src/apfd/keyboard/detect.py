@@ -21,13 +21,8 @@ from apfd.keyboard.pattern import BLACK_CENTRES
 from apfd.keyboard.rectified import PROVISIONAL_BLACK, Rectified, rectify
 from apfd.keyboard.rows import KeyRow, find_key_row
 from apfd.keyboard.verify import check, make_fit, verify_fit
-from apfd.video import (
-    VideoInfo,
-    cheap_sample_indices,
-    keyframe_indices,
-    probe,
-    read_frames,
-)
+from apfd.sparse_decode import cheap_sample_indices, keyframe_indices, read_frames
+from apfd.video import VideoInfo, probe
 
 
 def combine_frames(frames: list[np.ndarray]) -> np.ndarray:
