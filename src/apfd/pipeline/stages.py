@@ -136,12 +136,16 @@ def track_hands(info: VideoInfo, keyboard: KeyboardGeometry, notes: Notes, surve
 def hands_and_alignment(info: VideoInfo, keyboard: KeyboardGeometry, notes: Notes, tracker: TrackerParams,
                         offset: float | None = None, audio: Path | None = None, frame_step: int = 1,
                         assign: AssignParams = AssignParams()) -> tuple[HandTrack, alignment.Alignment]:
-    """The hand stages in order (survey, offset, planned pass, refined offset), for the scripts and
-    experiments that want a video's hands without the rest of the pipeline."""
-    survey = survey_hands(info, keyboard, frame_step, tracker)
-    coarse = find_survey_offset(info, notes, build_survey_assigner(info, keyboard, survey, assign), offset, audio)
-    track = track_hands(info, keyboard, notes, survey, coarse, tracker)
-    return track, refine_offset(notes, build_assigner(info, keyboard, track, assign), coarse, track)
+    """:data:`STAGES` from ``hands-survey`` to ``refine-offset``, as the pipeline runs them, for the
+    scripts and experiments that want a video's hands (on a keyboard of their own) without the
+    rest of the pipeline."""
+    values: dict[str, Any] = dict(info=info, keyboard=keyboard, notes=notes, tracker=tracker, offset=offset,
+                                  audio=audio, frame_step=frame_step, assign=assign)
+    names = [s.name for s in STAGES]
+    for stage in STAGES[names.index("hands-survey") : names.index("refine-offset") + 1]:
+        out = stage.fn(**{name: values[name] for name in stage.reads})
+        values.update(zip(stage.adds, out if len(stage.adds) > 1 else (out,)))
+    return values["track"], values["alignment"]
 
 
 def _nothing(index: int) -> bool:
