@@ -45,6 +45,14 @@ class TrackerParams:
     #: the survey looks between its anchors where a wrist or fingertip moved more than this many
     #: white keys (the motion tracker's ``fill_motion``, coarser)
     survey_motion: float = 1.0
+    #: anchors come closer while a hand moves: half as far after each gap it moved across,
+    #: down to ``anchor_every // shrink`` frames, and back out while the hands are still
+    #: (1: never; the survey's is ``survey_shrink``)
+    shrink: int = 1
+    survey_shrink: int = 4
+    #: a lost hand is looked for along the keyboard from its last region, in one model call,
+    #: instead of in re-centred, enlarged regions one call after another (the survey's)
+    sweep: bool = False
     press_frames: int = 1
     cover_margin: float = 2.0
     #: palm search tiles: the keyboard band alone when known (searches repeat
@@ -53,10 +61,12 @@ class TrackerParams:
 
 
 def survey_params(params: TrackerParams) -> TrackerParams:
-    """The survey pass's tracker: anchors ``survey_every`` frames apart, never spreading, looks
-    between them only where a hand moved more than ``survey_motion`` white keys, came, went or
-    changed track."""
-    return replace(params, anchor_every=params.survey_every, stretch=1, fill_motion=params.survey_motion)
+    """The survey pass's tracker: anchors ``survey_every`` frames apart, closer (down to
+    ``survey_every // survey_shrink``) while a hand moves; looks between them only where a hand
+    moved more than ``survey_motion`` white keys, came, went or changed track; lost hands looked
+    for along the keyboard (``sweep``)."""
+    return replace(params, anchor_every=params.survey_every, stretch=1, fill_motion=params.survey_motion,
+                   shrink=params.survey_shrink, sweep=True)
 
 
 MODEL_FRAMES = ("motion", "notes")

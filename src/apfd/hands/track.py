@@ -84,10 +84,9 @@ def track_video(frames: Iterable[tuple[int, np.ndarray | LazyFrame]], n_frames: 
             followed, _ = follow(det, image, state, clock)
         step(det, image, idx, keyboard, state, params, clock, followed)
         raw.record(idx, state.tracks)
-        moved = filler.add(last, pending, idx) if last is not None else True
-        # while the hands stay still the anchors spread out (up to stretch x anchor_every)
-        still = not (moved or walked) and params.anchor_every > 1
-        gap = min(gap * 2, params.anchor_every * params.stretch) if still else params.anchor_every
+        if last is not None:  # the first anchor keeps the first gap
+            moved = filler.add(last, pending, idx)
+            gap = _next_gap(gap, not (moved or walked), params)
         last, pending = idx, []
         if progress is not None:
             progress(idx + 1)
@@ -101,6 +100,18 @@ def track_video(frames: Iterable[tuple[int, np.ndarray | LazyFrame]], n_frames: 
     out.raw = raw
     out.crops = crops_run(det)
     return out
+
+
+def _next_gap(gap: int, still: bool, params: TrackerParams) -> int:
+    """Frames to the next anchor. The motion tracker's spread out while the hands stay still (up
+    to ``stretch`` x ``anchor_every``) and are ``anchor_every`` again when one moves; with
+    ``shrink`` (the survey) they come closer while a hand moves (half as far each time, down to
+    ``anchor_every // shrink``) and spread back to ``anchor_every`` while the hands are still."""
+    if params.anchor_every <= 1:
+        return params.anchor_every
+    if params.shrink > 1:
+        return min(gap * 2, params.anchor_every) if still else max(params.anchor_every // params.shrink, gap // 2, 1)
+    return min(gap * 2, params.anchor_every * params.stretch) if still else params.anchor_every
 
 
 def crops_run(det: HandDetector) -> int:
@@ -158,8 +169,8 @@ def step(det: HandDetector, image: np.ndarray, frame: int, keyboard: KeyboardGeo
         advance(t, h, params)
         if not any(same_hand(k.hand, h, params.same_hand_iou) for k in kept):
             kept.append(t)
-    for t in unfollowed:  # after every followed hand, so a relocated one cannot take another's
-        h = _relocate(det, image, t, clock)
+    relocated = _relocate(det, image, unfollowed, keyboard, params, clock)
+    for t, h in zip(unfollowed, relocated):  # after every followed hand, so a relocated one cannot take another's
         if h is None or any(same_hand(k.hand, h, params.same_hand_iou) for k in kept):
             continue
         advance(t, h, params)
@@ -187,14 +198,48 @@ def step(det: HandDetector, image: np.ndarray, frame: int, keyboard: KeyboardGeo
     state.tracks = kept
 
 
-def _relocate(det: HandDetector, image: np.ndarray, track: Track, clock: dict[str, float]) -> Hand | None:
-    """A lost track's hand looked for again around its last region, re-centred and enlarged
-    (:meth:`HandDetector.hands_from_rois`): a few landmark calls, where a palm search that
-    often misses a dim hand runs the palm model on every tile."""
+def _relocate(det: HandDetector, image: np.ndarray, tracks: list[Track], keyboard: KeyboardGeometry | None,
+              params: TrackerParams, clock: dict[str, float]) -> list[Hand | None]:
+    """Each lost track's hand looked for again around its last region, where a palm search (that
+    often misses a dim hand) would run the palm model on every tile. By default the region is
+    re-centred and enlarged (:meth:`HandDetector.hands_from_rois`: a few landmark calls, one
+    after another); with ``params.sweep`` and a keyboard, the region is shifted along the
+    keyboard both ways and enlarged (:data:`SWEEP`, hands on a keyboard move along it), all
+    tracks' candidates in one model call, and the surest is re-centred on its landmarks."""
+    if not tracks:
+        return []
     t0 = time.perf_counter()
-    found = det.hands_from_rois(image, [roi_from_landmarks(track.hand.landmarks)])
+    if params.sweep and keyboard is not None:
+        found = _swept(det, image, [roi_from_landmarks(t.hand.landmarks) for t in tracks], keyboard)
+    else:
+        found = [next(iter(det.hands_from_rois(image, [roi_from_landmarks(t.hand.landmarks)])), None)
+                 for t in tracks]
     clock["landmarks"] = clock.get("landmarks", 0.0) + time.perf_counter() - t0
-    return found[0] if found else None
+    return found
+
+
+#: where :func:`_swept` looks for a lost hand: its last region shifted along the keyboard by
+#: these shares of the region's side, at these multiples of its size
+SWEEP = ((0.0, 1.5), (-1.2, 1.0), (-0.6, 1.0), (0.6, 1.0), (1.2, 1.0))
+
+
+def _swept(det: HandDetector, image: np.ndarray, rois: list[Roi], keyboard: KeyboardGeometry) -> list[Hand | None]:
+    """The hand near each region along the keyboard (:data:`SWEEP`), re-centred once: two model calls."""
+    along = keyboard.corners[1] - keyboard.corners[0]
+    along = along / (np.linalg.norm(along) + 1e-9)
+    crops = [(image, Roi(r.cx + k * r.size * along[0], r.cy + k * r.size * along[1], r.size * z, r.angle))
+             for r in rois for k, z in SWEEP]
+    found = det.follow_many(crops)
+    best: list[Hand | None] = []
+    for j in range(len(rois)):
+        cands = [h for h in found[j * len(SWEEP) : (j + 1) * len(SWEEP)] if h is not None]
+        best.append(max(cands, key=lambda h: h.presence) if cands else None)
+    sure = [i for i, h in enumerate(best) if h is not None]
+    again = det.follow_many([(image, roi_from_landmarks(best[i].landmarks)) for i in sure]) if sure else []
+    for i, h in zip(sure, again):
+        if h is not None and h.presence >= best[i].presence:
+            best[i] = h
+    return best
 
 
 def _new_tracks(det: HandDetector, image: np.ndarray, keyboard: KeyboardGeometry | None,
