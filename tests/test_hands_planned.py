@@ -55,17 +55,26 @@ def test_the_plan_looks_at_each_press_for_the_hand_over_its_key_only():
     onsets = np.array([5, 40, 41, 50, 20])
     plan = press_plan(survey, KB, onsets, np.array([under_left, under_right, under_left, between, between]), params)
     assert plan[5] == (LEFT,) and plan[6] == (LEFT,)  # both press frames
-    assert plan[40] == (RIGHT,) and plan[41] == (LEFT, RIGHT) and plan[42] == (LEFT,)
+    assert plan[40] == (RIGHT,) and plan[41] == (LEFT, RIGHT)
+    assert survey.raw.ran[42].all() and 42 not in plan  # an anchor since the right hand came: seen
     assert plan[50] == (LEFT, RIGHT)  # no hand near the key: both are looked at
     assert plan[20] == (LEFT,)  # ... but only the hands that are there
-    assert set(plan) == {5, 6, 20, 21, 40, 41, 42, 50, 51}
+    assert set(plan) == {5, 6, 20, 21, 40, 41, 50, 51}
+
+
+def test_a_press_on_a_frame_the_survey_looked_at_is_not_looked_at_again():
+    params = TrackerParams(press_frames=2)
+    survey, _ = survey_of(still_hands(60), 60, params)
+    assert survey.raw.ran[24].all()  # an anchor: the survey saw both hands there
+    plan = press_plan(survey, KB, np.array([24]), np.array([white_pitch(10)]), params)
+    assert plan == {25: (LEFT,)}  # only the press's second frame is looked at
 
 
 def test_a_key_off_the_keyboard_or_a_frame_past_the_end_plans_nothing():
     params = TrackerParams(press_frames=3)
     survey, _ = survey_of(still_hands(20), 20, params)
-    plan = press_plan(survey, KB, np.array([3, 19, -5]), np.array([10, white_pitch(10), white_pitch(10)]), params)
-    assert plan == {19: (LEFT,)}
+    plan = press_plan(survey, KB, np.array([3, 18, -5]), np.array([10, white_pitch(10), white_pitch(10)]), params)
+    assert plan == {18: (LEFT,)}  # (frame 19, the last, is an anchor the survey saw; 20 is past the end)
 
 
 def test_the_planned_pass_adds_the_models_landmarks_where_planned_and_interpolates_between():

@@ -204,3 +204,43 @@ def test_same_padding_matches_tensorflow():
     assert t2o._same_or_valid_pads((224, 224), (3, 3), (2, 2), (1, 1), same) == [0, 0, 1, 1]
     assert t2o._same_or_valid_pads((96, 96), (2, 2), (2, 2), (1, 1), same) == [0, 0, 0, 0]
     assert t2o._same_or_valid_pads((7, 9), (3, 3), (1, 1), (1, 1), valid) == [0, 0, 0, 0]
+
+
+class _Session:
+    """A stand-in onnxruntime session with a batch of 1 that records the calls it gets."""
+
+    def __init__(self, name: str, calls: list[str]) -> None:
+        self.name, self.calls = name, calls
+
+    def get_inputs(self):
+        return [type("I", (), {"name": "x", "shape": [1, 224, 224, 3]})()]
+
+    def get_outputs(self):
+        return [type("O", (), {"name": n})() for n in ("landmarks", "presence", "handedness", "world_landmarks")]
+
+    def run(self, names, feed):
+        self.calls.append(self.name)
+        x = feed["x"]
+        return [np.full((len(x), 63), x.mean()), np.ones((len(x), 1)), np.zeros((len(x), 1)), np.zeros((len(x), 63))]
+
+
+def test_a_crop_left_over_by_the_pool_runs_on_the_all_cores_session(monkeypatch) -> None:
+    from apfd.hands import landmarks
+    from apfd.hands.landmarks import LANDMARK_OUTPUTS, Runner
+
+    monkeypatch.setattr(landmarks, "model_threads", lambda: 2)
+    calls: list[str] = []
+    runner = Runner(_Session("pool", calls), LANDMARK_OUTPUTS, solo=_Session("solo", calls))
+    batch = np.arange(3, dtype=np.float32)[:, None, None, None] * np.ones((3, 224, 224, 3), np.float32)
+    out = runner(batch)
+    assert sorted(calls) == ["pool", "pool", "solo"] and calls[-1] == "solo"
+    np.testing.assert_allclose(out["landmarks"][:, 0], [0.0, 1.0, 2.0])  # in the batch's order
+    calls.clear()
+    runner(batch[:2])
+    assert calls == ["pool", "pool"]
+    calls.clear()
+    runner(batch[:1])
+    assert calls == ["solo"]
+    calls.clear()
+    Runner(_Session("pool", calls), LANDMARK_OUTPUTS)(batch)  # without one, all go to the pool
+    assert calls == ["pool"] * 3

@@ -106,12 +106,13 @@ def model_sha256s() -> dict[str, str]:
     return {name: _verify_in(directory, manifest, name) for name in sorted(manifest["models"])}
 
 
-def session_options() -> "onnxruntime.SessionOptions":
-    """The CPU session settings used for every model (1 intra-op thread, no spinning)."""
+def session_options(threads: int = INTRA_OP_THREADS) -> "onnxruntime.SessionOptions":
+    """The CPU session settings used for every model (``threads`` intra-op threads, 1 unless a
+    lone crop runs on all cores; no spinning)."""
     import onnxruntime as ort
 
     opts = ort.SessionOptions()
-    opts.intra_op_num_threads = INTRA_OP_THREADS
+    opts.intra_op_num_threads = threads
     opts.inter_op_num_threads = INTER_OP_THREADS
     opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
@@ -121,8 +122,9 @@ def session_options() -> "onnxruntime.SessionOptions":
     return opts
 
 
-def load_session(name: str) -> "onnxruntime.InferenceSession":
-    """A verified, per-process cached CPU ``InferenceSession`` for model ``name``.
+def load_session(name: str, threads: int = INTRA_OP_THREADS) -> "onnxruntime.InferenceSession":
+    """A verified, per-process cached CPU ``InferenceSession`` for model ``name`` with ``threads``
+    intra-op threads.
 
     The cache key is the resolved path plus the file's size and mtime, so a
     replaced file (or another ``APFD_MODELS_DIR``) is verified and loaded anew.
@@ -132,7 +134,7 @@ def load_session(name: str) -> "onnxruntime.InferenceSession":
         st = path.stat()
     except FileNotFoundError:
         raise ModelError(f"model file not found: {path} (set {ENV_VAR} or run models/export_onnx.py)") from None
-    key = (str(path), st.st_size, st.st_mtime_ns)
+    key = (str(path), st.st_size, st.st_mtime_ns, threads)
     with _lock:
         sess = _sessions.get(key)
         if sess is not None:
@@ -142,7 +144,7 @@ def load_session(name: str) -> "onnxruntime.InferenceSession":
         import onnxruntime as ort
 
         try:
-            sess = ort.InferenceSession(str(path), session_options(), providers=["CPUExecutionProvider"])
+            sess = ort.InferenceSession(str(path), session_options(threads), providers=["CPUExecutionProvider"])
         except Exception as exc:  # onnxruntime raises its own exception types
             msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise ModelError(f"cannot load model {path}: {msg}") from None

@@ -17,7 +17,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from apfd.hands.landmarks import (LANDMARK_OUTPUTS, PALM_OUTPUTS, LandmarkModel, LandmarkResult,
+from apfd.hands.landmarks import (LANDMARK_OUTPUTS, PALM_OUTPUTS, LandmarkModel, LandmarkResult, model_threads,
                                   ModelFn, Runner)
 from apfd.hands.palm import PALM_INPUT, PalmDetections, decode, iou_matrix, weighted_nms
 from apfd.hands.roi import Roi, box_from_landmarks, roi_from_landmarks, roi_from_palm
@@ -182,7 +182,9 @@ def default_runner(which: str) -> Runner:
 
     if which == "palm":
         return Runner(models.load_session(models.PALM_MODEL), PALM_OUTPUTS)
-    return Runner(models.load_session(models.LANDMARK_MODEL), LANDMARK_OUTPUTS)
+    cores = model_threads()
+    solo = models.load_session(models.LANDMARK_MODEL, threads=cores) if cores > 1 else None
+    return Runner(models.load_session(models.LANDMARK_MODEL), LANDMARK_OUTPUTS, solo=solo)
 
 
 def chirality(landmarks: np.ndarray) -> float:

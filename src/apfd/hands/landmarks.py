@@ -32,10 +32,15 @@ LANDMARK_OUTPUTS = ("landmarks", "presence", "handedness", "world_landmarks")
 ModelFn = Callable[[np.ndarray], dict[str, np.ndarray]]
 
 
+def model_threads() -> int:
+    """Threads for model calls: one per core, at most 4."""
+    return max(1, min(4, os.cpu_count() or 1))
+
+
 @lru_cache(maxsize=1)
 def _pool() -> ThreadPoolExecutor:
-    """The process's model-call threads: one per core, at most 4."""
-    return ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1)), thread_name_prefix="apfd-model")
+    """The process's model-call threads (:func:`model_threads`)."""
+    return ThreadPoolExecutor(max_workers=model_threads(), thread_name_prefix="apfd-model")
 
 
 class Runner:
@@ -45,8 +50,11 @@ class Runner:
     position, the order the converter keeps from the tflite graph.
     """
 
-    def __init__(self, session: object, canonical: Sequence[str]) -> None:
+    def __init__(self, session: object, canonical: Sequence[str], solo: object | None = None) -> None:
         self.session = session
+        #: a session of the same model on all cores, for the crop left over when a batch does not
+        #: split evenly over the pool (8.0 against 10.9 ms for one crop on 2 cores)
+        self.solo = solo
         inp = session.get_inputs()[0]  # type: ignore[attr-defined]
         self.input_name: str = inp.name
         dim0 = inp.shape[0] if inp.shape else 1
@@ -61,15 +69,20 @@ class Runner:
 
     def __call__(self, batch: np.ndarray) -> dict[str, np.ndarray]:
         batch = np.ascontiguousarray(batch, dtype=np.float32)
-        if self.batched or len(batch) == 1:
+        if self.batched:
             outs = self._run(batch)
         else:
-            parts = list(_pool().map(self._run, [batch[i : i + 1] for i in range(len(batch))]))
+            # the crops that fill every pool thread run side by side, the rest on ``solo``
+            n = len(batch)
+            even = n - n % model_threads() if self.solo is not None else n
+            items = [batch[i : i + 1] for i in range(even)]
+            parts = list(_pool().map(self._run, items)) if even > 1 else [self._run(b) for b in items]
+            parts += [self._run(batch[i : i + 1], self.solo) for i in range(even, n)]
             outs = [np.concatenate([p[k] for p in parts]) for k in range(len(self.names))]
         return dict(zip(self.keys, outs))
 
-    def _run(self, batch: np.ndarray) -> list[np.ndarray]:
-        return self.session.run(self.names, {self.input_name: batch})  # type: ignore[attr-defined]
+    def _run(self, batch: np.ndarray, session: object | None = None) -> list[np.ndarray]:
+        return (session or self.session).run(self.names, {self.input_name: batch})  # type: ignore[attr-defined]
 
 
 @dataclass

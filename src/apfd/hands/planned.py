@@ -35,7 +35,8 @@ PressPlan = dict[int, tuple[int, ...]]
 def press_plan(survey: HandTrack, keyboard: KeyboardGeometry, onset_frames: np.ndarray, pitches: np.ndarray,
                params: TrackerParams) -> PressPlan:
     """The (frame, hand) looks the notes need: the first ``press_frames`` frames from each onset
-    frame, for the hands near the key in the survey (see the module's docstring)."""
+    frame, for the hands near the key in the survey (see the module's docstring), but for those
+    the survey's model already saw there."""
     layout = keyboard.layout
     _, key_cx, _ = layout.key_arrays()
     idx = np.asarray(pitches, np.int64) - layout.lowest_pitch
@@ -60,7 +61,10 @@ def press_plan(survey: HandTrack, keyboard: KeyboardGeometry, onset_frames: np.n
             cover = [s for s in present if x[f, s, 0] <= cx <= x[f, s, 1]]
             if present:
                 plan.setdefault(int(f), set()).update(cover or present)
-    return {f: tuple(sorted(s)) for f, s in sorted(plan.items())}
+    # a hand the survey's model already saw in that frame is not looked at again
+    seen = survey.raw.ran & (survey.raw.owner >= 0) if survey.raw is not None else np.zeros((n, 2), bool)
+    plan = {f: {s for s in slots if not seen[f, s]} for f, slots in plan.items()}
+    return {f: tuple(sorted(s)) for f, s in sorted(plan.items()) if s}
 
 
 def planned_pass(frames: Iterable[tuple[int, np.ndarray | LazyFrame]], plan: PressPlan, survey: HandTrack,
