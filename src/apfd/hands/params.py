@@ -21,9 +21,6 @@ class TrackerParams:
     # off up to fade_retry_max: a fading hand is still tracked, and a search skips palms
     # inside tracked hands, so repeated searches rarely add anything
     fade_retry_max: int = 250
-    #: a hand newly fading across an anchor gap makes the tracker walk the gap (the motion
-    #: tracker's guard for light changes; the survey leaves it to the presses' looks)
-    walk_fading: bool = True
     vote_decay: float = 0.97
     same_hand_iou: float = 0.3
     slot_memory: int = 50  # frames a lost slot's last position still counts
@@ -67,12 +64,11 @@ def survey_params(params: TrackerParams) -> TrackerParams:
     """The survey pass's tracker: anchors ``survey_every`` frames apart, closer (down to
     ``survey_every // survey_shrink``) while a hand moves; looks between them only where a hand
     moved more than ``survey_motion`` white keys, came, went or changed track; a lost hand looked
-    for along the keyboard (``sweep``) and a gap walked only for a lost (not a fading) hand; palm
-    searches on one tile size (22 white keys, ~3 hands), as they repeat while a hand is missing.
-    Measured effects: docs/speed.md."""
+    for along the keyboard (``sweep``); palm searches on one tile size (22 white keys, ~3 hands),
+    as they repeat while a hand is missing. Measured effects: docs/speed.md."""
     return replace(params, anchor_every=params.survey_every, stretch=1, fill_motion=params.survey_motion,
                    shrink=params.survey_shrink, sweep=True,
-                   walk_fading=False, tiles=replace(params.tiles, keyboard_sides=(22.0,)))
+                   tiles=replace(params.tiles, keyboard_sides=(22.0,)))
 
 
 MODEL_FRAMES = ("motion", "notes")

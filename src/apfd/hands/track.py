@@ -124,7 +124,7 @@ def _must_walk(tracks: list[Track], followed: list[Hand | None], params: Tracker
     anchor_every=1: a hand was lost across it, began to fade, or two tracks' regions now hold
     the same hand (it moved out of or off-centre in its region, or left)."""
     for t, h in zip(tracks, followed):
-        if h is None or (params.walk_fading and h.presence < params.fade_presence <= t.hand.presence):
+        if h is None or h.presence < params.fade_presence <= t.hand.presence:
             return True
     found = [h for h in followed if h is not None]
     return len(found) == 2 and same_hand(found[0], found[1], params.same_hand_iou)
@@ -205,8 +205,7 @@ def _relocate(det: HandDetector, image: np.ndarray, tracks: list[Track], keyboar
     re-centred and enlarged (:meth:`HandDetector.hands_from_rois`: a few landmark calls, one
     after another); with ``params.sweep`` and a keyboard, the region is shifted along the
     keyboard both ways and enlarged (:data:`SWEEP`, hands on a keyboard move along it), all
-    tracks' candidates in one model call (the next frame's region comes from the surest find's
-    landmarks, re-centring it)."""
+    tracks' candidates in one model call, and the surest find re-centred on its landmarks."""
     if not tracks:
         return []
     t0 = time.perf_counter()
@@ -227,7 +226,7 @@ SWEEP_SCALE = 1.3
 
 
 def _swept(det: HandDetector, image: np.ndarray, rois: list[Roi], keyboard: KeyboardGeometry) -> list[Hand | None]:
-    """The hand near each region along the keyboard (:data:`SWEEP`): one model call, the surest find each."""
+    """The hand near each region along the keyboard (:data:`SWEEP`), the surest find re-centred: two model calls."""
     along = keyboard.corners[1] - keyboard.corners[0]
     along = along / (np.linalg.norm(along) + 1e-9)
     crops = [(image, Roi(r.cx + k * r.size * along[0], r.cy + k * r.size * along[1], r.size * SWEEP_SCALE, r.angle))
@@ -237,6 +236,11 @@ def _swept(det: HandDetector, image: np.ndarray, rois: list[Roi], keyboard: Keyb
     for j in range(len(rois)):
         cands = [h for h in found[j * len(SWEEP) : (j + 1) * len(SWEEP)] if h is not None]
         best.append(max(cands, key=lambda h: h.presence) if cands else None)
+    sure = [i for i, h in enumerate(best) if h is not None]
+    again = det.follow_many([(image, roi_from_landmarks(best[i].landmarks)) for i in sure]) if sure else []
+    for i, h in zip(sure, again):
+        if h is not None and h.presence >= best[i].presence:
+            best[i] = h
     return best
 
 
