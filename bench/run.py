@@ -115,8 +115,9 @@ def synthetic(seconds: float, seed: int) -> tuple[Path, Path]:
 
 
 def landmark_model_ms(frames: int = 200) -> dict[str, float]:
-    """ms of the landmark model alone on one crop and on two crops at once (as tracking runs it,
-    on the model threads): the hand stage's floor at frame step 1 is the two-crop figure."""
+    """ms of the landmark model alone on one crop and on two crops at once (as tracking runs them:
+    two crops on the two model threads, a lone one on the all-cores session): the hand stage's
+    floor at frame step 1 is the two-crop figure."""
     from apfd.hands.detect import default_runner
 
     runner = default_runner("landmark")

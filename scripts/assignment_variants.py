@@ -5,11 +5,15 @@ hand tracking once per video, then scores every variant on the same fingertips w
 true offset, so the table isolates the assignment. Prints a Markdown table and writes
 data/variants/report.json.
 
-    .venv/bin/python scripts/assignment_variants.py [SECONDS]
+    .venv/bin/python scripts/assignment_variants.py [SECONDS] [--tracker motion|notes]
+
+``--tracker notes`` tracks the hands with note-planned model frames (``--model-frames notes``,
+the presses planned at the true offset; saved as hands-notes.npz) instead of the motion tracker.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from dataclasses import replace
@@ -54,29 +58,33 @@ VARIANTS = {
 SIGMA_SCALES = (1.0, 0.75, 0.5, 0.35, 0.25)  # calibration_scale: the output Gaussian's width is its temperature
 
 
-def prepared(name: str, seconds: float):
+def prepared(name: str, seconds: float, tracker: TrackerParams):
     d, offset = render_case(ROOT / "data" / "variants", name, seconds)
-    return (d, *tracked(d / "video.mp4", d / "midi.mid", d / "hands.npz", offset), offset)
+    return (d, *tracked(d / "video.mp4", d / "midi.mid", d / _track_name(tracker), offset, tracker), offset)
 
 
-def tracked(video: Path, midi: Path, track_file: Path, offset: float):
-    """Inputs, keyboard and hands of a video (the default tracker; note-planned frames would plan
-    the presses at the true ``offset``; the hands saved once in ``track_file``)."""
+def _track_name(tracker: TrackerParams) -> str:
+    return "hands.npz" if tracker.model_frames == "motion" else "hands-notes.npz"
+
+
+def tracked(video: Path, midi: Path, track_file: Path, offset: float, tracker: TrackerParams):
+    """Inputs, keyboard and hands of a video (note-planned frames plan the presses at the true
+    ``offset``; the hands saved once in ``track_file``)."""
     info, notes = stages.read_inputs(video, midi)
     kb = stages.find_keyboard(info, notes, KEYBOARD_FRAMES, 0)
     if not track_file.is_file():
-        stages.hands_and_alignment(info, kb, notes, TrackerParams(), offset=offset)[0].save(track_file)
+        stages.hands_and_alignment(info, kb, notes, tracker, offset=offset)[0].save(track_file)
     return info, notes, kb, HandTrack.load(track_file)
 
 
-def bach():
+def bach(tracker: TrackerParams):
     """The real Bach video (when ../shared is present): hand-checked fingering, hand-set offset."""
     src = settings().shared_data_dir / "pianoray-bach"
     if not (src / "video.mp4").is_file():
         return None
     d = ROOT / "data" / "variants" / "bach"
     d.mkdir(parents=True, exist_ok=True)
-    return (*tracked(src / "video.mp4", src / "midi.mid", d / "hands.npz", -6.089), -6.089,
+    return (*tracked(src / "video.mp4", src / "midi.mid", d / _track_name(tracker), -6.089, tracker), -6.089,
             load_fingering(src / "fingering.jsonl"))
 
 
@@ -85,13 +93,13 @@ def assign(name, info, notes, kb, track, offset, params):
     return stages.assign_fingers(name, notes, assigner, stages.find_offset(info, notes, assigner, offset, None))
 
 
-def main(seconds: float = 20.0) -> None:
+def main(seconds: float = 20.0, tracker: TrackerParams = TrackerParams()) -> None:
     results: dict[str, dict[str, float]] = {}
     cases = []
     for name in SUITE:
-        d, info, notes, kb, track, offset = prepared(name, seconds)
+        d, info, notes, kb, track, offset = prepared(name, seconds, tracker)
         cases.append((name, info, notes, kb, track, offset, load_fingering(d / "truth.parquet")))
-    real = bach()
+    real = bach(tracker)
     if real is not None:
         cases.append(("Bach (real, 193 checked)", *real))
     calibration: dict[float, dict[str, tuple[float, float, float]]] = {}
@@ -123,4 +131,9 @@ def main(seconds: float = 20.0) -> None:
 
 
 if __name__ == "__main__":
-    main(float(sys.argv[1]) if len(sys.argv) > 1 else 20.0)
+    ap = argparse.ArgumentParser()
+    ap.add_argument("seconds", nargs="?", type=float, default=20.0)
+    ap.add_argument("--tracker", choices=("motion", "notes"), default="motion",
+                    help="the motion tracker (the default) or note-planned model frames")
+    args = ap.parse_args()
+    main(args.seconds, TrackerParams(model_frames=args.tracker))
