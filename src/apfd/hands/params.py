@@ -4,7 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-from apfd.hands.detect import TilePlan
+from apfd.hands.detect import KEYBOARD_TILE_SIDES, TilePlan
+
+#: the survey's palm tiles: the middle keyboard tile size alone (22 white keys, ~3 hands)
+SURVEY_TILE_SIDES = (KEYBOARD_TILE_SIDES[1],)
 
 
 @dataclass
@@ -64,11 +67,11 @@ def survey_params(params: TrackerParams) -> TrackerParams:
     """The survey pass's tracker: anchors ``survey_every`` frames apart, closer (down to
     ``survey_every // survey_shrink``) while a hand moves; looks between them only where a hand
     moved more than ``survey_motion`` white keys, came, went or changed track; a lost hand looked
-    for along the keyboard (``sweep``); palm searches on one tile size (22 white keys, ~3 hands),
+    for along the keyboard (``sweep``); palm searches on one tile size (:data:`SURVEY_TILE_SIDES`),
     as they repeat while a hand is missing. Measured effects: docs/speed.md."""
     return replace(params, anchor_every=params.survey_every, stretch=1, fill_motion=params.survey_motion,
                    shrink=params.survey_shrink, sweep=True,
-                   tiles=replace(params.tiles, keyboard_sides=(22.0,)))
+                   tiles=replace(params.tiles, keyboard_sides=SURVEY_TILE_SIDES))
 
 
 MODEL_FRAMES = ("motion", "notes")
