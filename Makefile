@@ -24,8 +24,10 @@ install: $(STAMP)
 run: $(STAMP)
 	$(BIN)/apfd build
 
+# Test files run on up to 4 worker processes (one a core): many tests wait on Prefect servers and
+# subprocesses, so two workers on two cores halve the wall time. `pytest` alone runs them in one process.
 test: $(STAMP)
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q -n auto --maxprocesses 4 --dist loadfile
 
 lint: $(STAMP)
 	$(BIN)/ruff check --select F,E9 src flows tasks tests bench scripts models

@@ -175,7 +175,7 @@ def test_note_planned_frames_with_no_offset_are_searched_on_the_survey_and_refin
                      PipelineParams.of(model_frames="notes"))
     al = r.meta.alignment
     assert r.meta.hands["plan"] == "notes" and al["method"] == "video_search"
-    assert abs(al["survey_offset_s"] - al["offset_s"]) <= 3.0 / r.meta.fps  # two frames, then quarter frames
+    assert abs(al["survey_offset_s"] - al["offset_s"]) <= 3.0 / r.meta.fps + 1e-9  # two frames, then up to one in quarters
     # the survey's search is coarse on a clip this short (8 s, 40 notes): 160 ms here, 8-120 ms on the
     # 20-s renders of scripts/hand_sampling.py (docs/speed.md); the motion tracker's is within a frame
     assert abs(al["offset_s"] - truth) <= 0.2
