@@ -109,10 +109,11 @@ def process_video(entry: CatalogEntry, work_dir: Path, params: PipelineParams, h
 @flow(name="build-dataset", flow_run_name="build-dataset", task_runner=FromSettings())
 def build_dataset(catalog: Path | None = None, dataset: Path | None = None, work: Path | None = None,
                   mode: str = "improved", inbox: Path | None = None, frame_step: int = 1,
-                  track_every: int | None = None) -> dict:
+                  track_every: int | None = None, model_frames: str | None = None) -> dict:
     """Build (or refresh) the dataset; returns its location, version and counts.
 
-    Each video is one ``extract-video`` task submitted to the flow's task runner (threads, or
+    ``mode``, ``frame_step``, ``track_every`` and ``model_frames`` are ``apfd build``'s options of
+    the same names. Each video is one ``extract-video`` task submitted to the flow's task runner (threads, or
     Dask: ``APFD_TASK_RUNNER`` / ``APFD_DASK_ADDRESS``), so videos run side by side. Videos
     whose inputs, parameters, models and code are unchanged since the dataset's last commit
     are not extracted again; if nothing changed, nothing is committed.
@@ -121,17 +122,17 @@ def build_dataset(catalog: Path | None = None, dataset: Path | None = None, work
     # run ends Failed with one line (under `apfd build`) or through Prefect's own bridge (a worker's cancel)
     with stop.on_signals(chain=not stop.owned_by_cli()):
         try:
-            return _build(catalog, dataset, work, mode, inbox, frame_step, track_every)
+            return _build(catalog, dataset, work, mode, inbox, frame_step, track_every, model_frames)
         except ApfdError as exc:  # one line in the log and on the command line, no traceback
             get_run_logger().error("%s", exc)
             return Failed(message=str(exc), data=exc)
 
 
 def _build(catalog: Path | None, dataset: Path | None, work: Path | None, mode: str, inbox: Path | None,
-           frame_step: int, track_every: int | None) -> dict:
+           frame_step: int, track_every: int | None, model_frames: str | None) -> dict:
     from prefect.context import FlowRunContext
 
-    params = PipelineParams.of(mode, frame_step, track_every)  # a bad knob fails the run before any video
+    params = PipelineParams.of(mode, frame_step, track_every, model_frames)  # a bad knob fails the run before any video
     log = get_run_logger()
     s = settings()
     root = Path(dataset) if dataset else s.dataset_dir

@@ -44,14 +44,15 @@ def run_video(inputs: VideoInputs, params: PipelineParams, out_dir: Path) -> Vid
 @flow(name="extract", flow_run_name="extract-{video_id}", log_prints=False)
 def extract(video: Path, midi: Path, out_dir: Path, video_id: str | None = None, audio: Path | None = None,
             offset: float | None = None, mode: str = "improved", frame_step: int = 1,
-            track_every: int | None = None) -> dict:
+            track_every: int | None = None, model_frames: str | None = None) -> dict:
     """Extract one video into ``out_dir``; returns its ``video.json`` as a dict. A SIGTERM (a worker's
     cancel) stops the stages at their next frame and goes on to Prefect's own bridge (``apfd.stop``)."""
     from apfd import stop
 
     with stop.on_signals(chain=not stop.owned_by_cli()):
         inputs = VideoInputs.of(video, midi, video_id=video_id, audio=audio, offset=offset)
-        return run_video(inputs, PipelineParams.of(mode, frame_step, track_every), Path(out_dir)).meta.model_dump()
+        params = PipelineParams.of(mode, frame_step, track_every, model_frames)
+        return run_video(inputs, params, Path(out_dir)).meta.model_dump()
 
 
 def video_report(result: VideoResult) -> str:

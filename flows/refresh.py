@@ -24,10 +24,10 @@ DISCOVERED = "apfd.video.discovered"
 @flow(name="refresh", flow_run_name="refresh")
 def refresh(catalog: Path | None = None, inbox: Path | None = None, dataset: Path | None = None,
             work: Path | None = None, mode: str = "improved", frame_step: int = 1,
-            track_every: int | None = None) -> dict:
+            track_every: int | None = None, model_frames: str | None = None) -> dict:
     catalog, inbox = refresh_sources(catalog, inbox)
     return build_dataset(catalog=catalog, dataset=dataset, work=work, mode=mode, inbox=inbox,
-                         frame_step=frame_step, track_every=track_every)
+                         frame_step=frame_step, track_every=track_every, model_frames=model_frames)
 
 
 @flow(name="watch-inbox", flow_run_name="watch-inbox")

@@ -129,6 +129,9 @@ def test_unknown_assignment_mode_is_one_line_for_extract_and_build(tmp_path) -> 
     (["review", "{d}", "--out", "{d}/r.html", "--threshold", "nan"], "Invalid value for '--threshold'"),
     (["extract", "{d}/black.mp4", "--midi", "{d}/ok.mid", "--out", "{d}/o", "--frame-step", "0"],
      "Invalid value for '--frame-step'"),
+    (["build", "--dataset", "{d}/o", "--model-frames", "every"], "model_frames must be one of motion, notes"),
+    (["refresh", "--dataset", "{d}/o", "--model-frames", "notes", "--track-every", "2"],
+     "track_every sets the motion tracker"),
 ])
 def test_numeric_options_are_finite_and_sane_in_one_line(files, args, reason):
     """nan, inf, 0 and absurd magnitudes: one line (ours, or click's range check made one line), before any work."""

@@ -10,8 +10,8 @@ from typing import Annotated, Optional
 import typer
 from rich.table import Table
 
-from apfd.cli.common import (DatasetOption, FrameStep, ModeOption, Quiet, TrackEvery, Verbose, err, examples,
-                             one_line_errors, out)
+from apfd.cli.common import (DatasetOption, FrameStep, ModeOption, ModelFrames, Quiet, TrackEvery, Verbose, err,
+                             examples, one_line_errors, out)
 
 app = typer.Typer()
 
@@ -23,15 +23,16 @@ CatalogOption = Annotated[Optional[Path], typer.Option(
 @app.command(epilog=examples("apfd build", "apfd build --catalog videos/catalog.yaml -v"))
 @one_line_errors
 def build(catalog: CatalogOption = None, dataset: DatasetOption = None, mode: ModeOption = "improved",
-          frame_step: FrameStep = 1, track_every: TrackEvery = None, quiet: Quiet = False,
-          verbose: Verbose = False) -> None:
+          frame_step: FrameStep = 1, track_every: TrackEvery = None, model_frames: ModelFrames = None,
+          quiet: Quiet = False, verbose: Verbose = False) -> None:
     """Extract every new or changed catalog video and commit the Delta tables once (or not at all)."""
     from apfd.config import settings
 
     if catalog is None and settings().catalog_file.is_file():
         catalog = settings().catalog_file
     with _stops_cleanly():
-        _run_build("build", catalog, None, dataset, mode, frame_step, track_every, _verbosity(quiet, verbose))
+        _run_build("build", catalog, None, dataset, mode, frame_step, track_every, model_frames,
+                   _verbosity(quiet, verbose))
 
 
 @app.command(epilog=examples("apfd refresh", "cp take1.mp4 take1.mid data/inbox/ && apfd refresh --quiet"))
@@ -41,13 +42,15 @@ def refresh(catalog: CatalogOption = None,
                 envvar="APFD_INBOX", help="folder where NAME.mp4 + NAME.mid register video NAME "
                                           "(default: data/inbox)")] = None,
             dataset: DatasetOption = None, mode: ModeOption = "improved", frame_step: FrameStep = 1,
-            track_every: TrackEvery = None, quiet: Quiet = False, verbose: Verbose = False) -> None:
+            track_every: TrackEvery = None, model_frames: ModelFrames = None, quiet: Quiet = False,
+            verbose: Verbose = False) -> None:
     """Extract new or changed videos of the catalog and the inbox; one commit, or none."""
     from apfd.dataset.plan import refresh_sources
 
     with _stops_cleanly():
         catalog, inbox = refresh_sources(catalog, inbox)
-        _run_build("refresh", catalog, inbox, dataset, mode, frame_step, track_every, _verbosity(quiet, verbose))
+        _run_build("refresh", catalog, inbox, dataset, mode, frame_step, track_every, model_frames,
+                   _verbosity(quiet, verbose))
 
 
 def _verbosity(quiet: bool, verbose: bool) -> int:
@@ -73,14 +76,15 @@ def _stops_cleanly():
 
 
 def _run_build(kind: str, catalog: Path | None, inbox: Path | None, dataset: Path | None, mode: str,
-               frame_step: int, track_every: int | None, verbosity: int = 0) -> None:
+               frame_step: int, track_every: int | None, model_frames: str | None = None,
+               verbosity: int = 0) -> None:
     """Decide what needs work first (content hashes, no Prefect); start the flow only if something does."""
     from apfd.config import settings
     from apfd.dataset import tables as ds
     from apfd.dataset.plan import build_summary, gather_entries, plan_build
     from apfd.pipeline.params import PipelineParams
 
-    params = PipelineParams.of(mode, frame_step, track_every)  # a bad knob is one line here
+    params = PipelineParams.of(mode, frame_step, track_every, model_frames)  # a bad knob is one line here
     s = settings()
     root = dataset or s.dataset_dir
     plan = plan_build(gather_entries(catalog, inbox, s.work_dir), ds.current_keys(root), params)
@@ -108,7 +112,7 @@ def _run_build(kind: str, catalog: Path | None, inbox: Path | None, dataset: Pat
     with BuildProgress(err, [e.video_id for e in plan.entries], quiet=verbosity < 0,
                        verbose=verbosity > 0).attached():
         summary = flow(catalog=catalog, inbox=inbox, dataset=dataset, mode=mode, frame_step=frame_step,
-                       track_every=track_every)
+                       track_every=track_every, model_frames=model_frames)
     _print_summary(summary)
 
 
