@@ -113,8 +113,8 @@ def build_dataset(catalog: Path | None = None, dataset: Path | None = None, work
     """Build (or refresh) the dataset; returns its location, version and counts.
 
     ``mode``, ``frame_step``, ``track_every`` and ``model_frames`` are ``apfd build``'s options of
-    the same names. Each video is one ``extract-video`` task submitted to the flow's task runner (threads, or
-    Dask: ``APFD_TASK_RUNNER`` / ``APFD_DASK_ADDRESS``), so videos run side by side. Videos
+    the same names. Each video is one ``extract-video`` task submitted to the flow's task runner
+    (threads, or Dask: ``APFD_TASK_RUNNER`` / ``APFD_DASK_ADDRESS``), so videos run side by side. Videos
     whose inputs, parameters, models and code are unchanged since the dataset's last commit
     are not extracted again; if nothing changed, nothing is committed.
     """
@@ -132,7 +132,8 @@ def _build(catalog: Path | None, dataset: Path | None, work: Path | None, mode: 
            frame_step: int, track_every: int | None, model_frames: str | None) -> dict:
     from prefect.context import FlowRunContext
 
-    params = PipelineParams.of(mode, frame_step, track_every, model_frames)  # a bad knob fails the run before any video
+    # a bad knob fails the run before any video
+    params = PipelineParams.of(mode, frame_step, track_every, model_frames)
     log = get_run_logger()
     s = settings()
     root = Path(dataset) if dataset else s.dataset_dir
