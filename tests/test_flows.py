@@ -171,23 +171,25 @@ def test_extract_key_depends_on_the_tracker_step(tmp_path) -> None:
 
 
 @pytest.mark.slow
-def test_build_with_note_planned_model_frames_extracts_anew_and_says_so(prefect_harness, catalog, tmp_path,
-                                                                        monkeypatch):
+def test_build_with_note_planned_model_frames_extracts_anew_and_says_so(prefect_harness, catalog, tmp_path):
     """`apfd build --model-frames notes` (the flow's ``model_frames``) reaches the extraction: its
-    video.json names the plan, and going back to the motion tracker extracts the video again."""
+    video.json names the plan, and going back to the motion tracker extracts the video again (the
+    stages' own cache may hold the motion tracker's hands from another test: the video is still
+    recomputed and committed, as its extract_key changed)."""
     import json
 
     from apfd.errors import InputError
     from apfd.flows.build_dataset import build_dataset
 
-    calls = count_calls(monkeypatch, "track_hands")
     root, work = tmp_path / "apfd", tmp_path / "work"
     planned = build_dataset(catalog=catalog, dataset=root, work=work, model_frames="notes")
-    assert planned["committed"] and planned["n_notes"] > 20 and len(calls) == 1
+    assert planned["committed"] and planned["n_notes"] > 20 and "synth-7" in planned["recomputed"]
     meta = json.loads((work / "videos" / "synth-7" / "video.json").read_text())
     assert meta["hands"]["plan"] == "notes"
+    again = build_dataset(catalog=catalog, dataset=root, work=work, model_frames="notes")
+    assert not again["committed"] and again["version"] == 0
     motion = build_dataset(catalog=catalog, dataset=root, work=work)
-    assert motion["committed"] and motion["version"] == 1 and len(calls) == 2
+    assert motion["committed"] and motion["version"] == 1 and "synth-7" in motion["recomputed"]
     meta = json.loads((work / "videos" / "synth-7" / "video.json").read_text())
     assert "plan" not in meta["hands"]
     with pytest.raises(InputError, match="model_frames must be one of"):
