@@ -103,6 +103,7 @@ def read_frames(path: Path, indices: Iterable[int],
             keyframes = keyframe_indices(path, fps)
         frames: Iterator | None = None
         pos = -1
+        checked: tuple[int, int] | None = None
         for idx in wanted:
             if frames is None or idx - pos > idx - _keyframe_before(keyframes, idx) + 1:
                 container.seek(start + int(round(idx / fps / tb)), stream=vs, backward=True, any_frame=False)
@@ -111,7 +112,9 @@ def read_frames(path: Path, indices: Iterable[int],
                 stop.check()
                 pos = round(float((frame.pts - start) * tb) * fps) if frame.pts is not None else pos + 1
                 if pos >= idx:
-                    check_frame_size(frame.width, frame.height, path)
+                    if (frame.width, frame.height) != checked:  # the settings are read once a size
+                        check_frame_size(frame.width, frame.height, path)
+                        checked = (frame.width, frame.height)
                     rotation = display_rotation(frame) if rotation is None else rotation
                     out[idx] = upright(frame.to_ndarray(format="bgr24"), rotation)
                     break
