@@ -56,10 +56,10 @@ def test_the_plan_looks_at_each_press_for_the_hand_over_its_key_only():
     plan = press_plan(survey, KB, onsets, np.array([under_left, under_right, under_left, between, between]), params)
     assert plan[5] == (LEFT,) and plan[6] == (LEFT,)  # both press frames
     assert plan[40] == (RIGHT,) and plan[41] == (LEFT, RIGHT)
-    assert survey.raw.ran[42].all() and 42 not in plan  # an anchor since the right hand came: seen
+    assert plan[42] == (LEFT,)  # the second frame of the left hand's press at 41
     assert plan[50] == (LEFT, RIGHT)  # no hand near the key: both are looked at
     assert plan[20] == (LEFT,)  # ... but only the hands that are there
-    assert set(plan) == {5, 6, 20, 21, 40, 41, 50, 51}
+    assert set(plan) == {5, 6, 20, 21, 40, 41, 42, 50, 51}
 
 
 def test_a_press_on_a_frame_the_survey_looked_at_is_not_looked_at_again():

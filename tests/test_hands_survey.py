@@ -1,5 +1,5 @@
-"""The survey pass's tracker mechanics: anchors that close in while a hand moves, and a lost hand
-looked for along the keyboard (``TrackerParams.shrink``, ``sweep``; docs/speed.md)."""
+"""The survey pass's tracker mechanics: anchors a fixed number of frames apart, and a lost hand
+looked for along the keyboard (``TrackerParams.sweep``; docs/speed.md)."""
 
 from __future__ import annotations
 
@@ -20,15 +20,10 @@ def test_the_motion_tracker_spreads_its_anchors_only_while_still() -> None:
     assert [_next_gap(3, True, p), _next_gap(6, True, p), _next_gap(6, False, p)] == [6, 6, 3]
 
 
-def test_survey_anchors_close_in_while_a_hand_moves_and_spread_back() -> None:
-    p = survey_params(TrackerParams(survey_every=12, survey_shrink=4))
-    assert (p.anchor_every, p.shrink, p.sweep) == (12, 4, True)
-    gaps, gap = [], 12
-    for still in (False, False, False, True, True, True):
-        gap = _next_gap(gap, still, p)
-        gaps.append(gap)
-    assert gaps == [6, 3, 3, 6, 12, 12]
-    assert _next_gap(12, False, TrackerParams(anchor_every=1, shrink=4)) == 1
+def test_survey_anchors_stay_survey_every_apart_whether_or_not_the_hands_move() -> None:
+    p = survey_params(TrackerParams(survey_every=12))
+    assert (p.anchor_every, p.stretch, p.sweep, p.glimpse) == (12, 1, True, 0.5)
+    assert [_next_gap(12, still, p) for still in (False, True)] == [12, 12]
 
 
 def _leaping(n: int, leap_at: int, leap_px: float) -> dict:
@@ -41,7 +36,7 @@ def _leaping(n: int, leap_at: int, leap_px: float) -> dict:
 def _track(script: dict, n: int, sweep: bool) -> tuple[np.ndarray, CountingDetector]:
     det = CountingDetector(script)
     frames = ((i, np.array([i])) for i in range(n))
-    params = TrackerParams(anchor_every=1, sweep=sweep)
+    params = TrackerParams(anchor_every=1, sweep=sweep, glimpse=None)  # (the frames are not images)
     track = track_video(frames, n, KEYBOARD, det, params=params)  # type: ignore[arg-type]
     return track.landmarks[:, 1, 0, 0], det
 
@@ -65,7 +60,7 @@ def test_the_sweep_does_not_take_the_other_hand() -> None:
               + ([(hand_landmarks((600.0, 300.0), True), 0.9)] if i < leap else []) for i in range(n)}
     det = CountingDetector(script)
     frames = ((i, np.array([i])) for i in range(n))
-    track = track_video(frames, n, KEYBOARD, det, params=TrackerParams(anchor_every=1, sweep=True))  # type: ignore[arg-type]
+    track = track_video(frames, n, KEYBOARD, det, params=TrackerParams(anchor_every=1, sweep=True, glimpse=None))  # type: ignore[arg-type]
     seen = track.seen()
     assert seen[:, 0].all() and seen[:leap, 1].all() and not seen[leap:, 1].any()
     assert np.allclose(track.landmarks[:, 0, 0, 0], 400.0)

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from apfd.hands.detect import Hand, HandDetector
+from apfd.hands.glimpse import Glimpses, far_shift, small_grey
 from apfd.hands.params import TrackerParams
 from apfd.hands.result import LEFT, RIGHT, HandTrack, RawTrack
 from apfd.hands.roi import Roi, roi_from_landmarks
@@ -33,6 +34,8 @@ class _Looks:
     crops: list[tuple[np.ndarray, Roi]] = field(default_factory=list)
     #: (frame, slot, owner, gap index, whether the hand has that owner at both ends of the gap)
     targets: list[tuple[int, int, int, int, bool]] = field(default_factory=list)
+    #: each target frame's small grey copy (:mod:`apfd.hands.glimpse`), when patches are kept
+    smalls: list[np.ndarray | None] = field(default_factory=list)
     #: the looked-at gaps: (first anchor, frames between, index of the middle one, last anchor, slots)
     gaps: list = field(default_factory=list)
 
@@ -48,8 +51,9 @@ class Filler:
     """
 
     def __init__(self, det: HandDetector, raw: RawTrack, params: TrackerParams,
-                 key_width: float | None) -> None:
+                 key_width: float | None, glimpses: Glimpses | None = None) -> None:
         self.det = det
+        self.glimpses = glimpses
         self.raw = raw
         self.params = params
         self.key_width = key_width
@@ -78,11 +82,13 @@ class Filler:
             mid = len(frames) // 2
             m, frame = frames[mid]
             image = as_bgr(frame)
+            small = small_grey(image) if self.glimpses is not None else None
             for s in need:
                 lm, owner = self._guess(lo, hi, m, s)
                 steady = owner >= 0 and self.raw.owner[lo, s] == self.raw.owner[hi, s]
-                looks.crops.append((image, roi_from_landmarks(lm)))
+                looks.crops.append((image, roi_from_landmarks(lm).moved(self._shift(lo, hi, m, s, small, lm))))
                 looks.targets.append((m, s, owner, len(looks.gaps), steady))
+                looks.smalls.append(small)
             looks.gaps.append((lo, frames, mid, hi, need))
         self.todo = []
         return looks
@@ -96,10 +102,12 @@ class Filler:
         """
         found = self._without_other_slots(looks, found)
         dropped: set[tuple[int, int]] = set()  # (gap index, slot)
-        for (m, s, owner, g, steady), hand in zip(looks.targets, found):
+        for (m, s, owner, g, steady), hand, small in zip(looks.targets, found, looks.smalls):
             if hand is not None:
                 self.raw.ran[m, s] = True
                 self.raw.set(m, s, hand, owner)
+                if self.glimpses is not None and small is not None:
+                    self.glimpses.add(m, s, small, hand.landmarks)
             elif steady:
                 lo, _, _, hi, _ = looks.gaps[g]
                 self.gaps.append((s, lo, hi))
@@ -111,6 +119,14 @@ class Filler:
             if slots:
                 m = frames[mid][0]
                 self.todo += [(lo, frames[:mid], m, slots), (m, frames[mid + 1 :], hi, slots)]
+
+    def _shift(self, a: int, b: int, m: int, s: int, small: np.ndarray | None, guess: np.ndarray) -> np.ndarray | None:
+        """How far slot ``s``'s hand in frame ``m`` lies from ``guess`` by its patch from the nearer
+        end of the gap (:mod:`apfd.hands.glimpse`; None: not far, or unsure)."""
+        if self.glimpses is None or small is None:
+            return None
+        patch = self.glimpses.nearest(m, s, np.array([f for f in (a, b) if (f, s) in self.glimpses.by_frame]))
+        return far_shift(patch.shift(small, guess), self.glimpses.min_px) if patch is not None else None
 
     def _without_other_slots(self, looks: _Looks, found: list[Hand | None]) -> list[Hand | None]:
         """``found`` with None where a look's hand is the one the other slot holds in that frame

@@ -48,14 +48,13 @@ class TrackerParams:
     #: the survey looks between its anchors where a wrist or fingertip moved more than this many
     #: white keys (the motion tracker's ``fill_motion``, coarser)
     survey_motion: float = 1.0
-    #: anchors come closer while a hand moves: half as far after each gap it moved across,
-    #: down to ``anchor_every // shrink`` frames, and back out while the hands are still
-    #: (1: never; the survey's is ``survey_shrink``)
-    shrink: int = 1
-    survey_shrink: int = 4
     #: a lost hand is looked for along the keyboard from its last region, in one model call,
     #: instead of in re-centred, enlarged regions one call after another (the survey's)
     sweep: bool = False
+    #: a tracked hand's region is moved where the hand's patch went (:mod:`apfd.hands.glimpse`)
+    #: when that is more than this many white keys from where the model last saw it, before the
+    #: model looks (None: never); both trackers and the press looks
+    glimpse: float | None = 0.5
     press_frames: int = 1
     cover_margin: float = 2.0
     #: palm search tiles: the keyboard band alone when known (searches repeat
@@ -64,13 +63,13 @@ class TrackerParams:
 
 
 def survey_params(params: TrackerParams) -> TrackerParams:
-    """The survey pass's tracker: anchors ``survey_every`` frames apart, closer (down to
-    ``survey_every // survey_shrink``) while a hand moves; looks between them only where a hand
-    moved more than ``survey_motion`` white keys, came, went or changed track; a lost hand looked
-    for along the keyboard (``sweep``); palm searches on one tile size (:data:`SURVEY_TILE_SIDES`),
+    """The survey pass's tracker: anchors ``survey_every`` frames apart (a hand that moved is
+    looked for where its patch went, ``glimpse``, as the motion tracker's); looks between anchors
+    only where a hand moved more than ``survey_motion`` white keys, came, went or changed track; a
+    lost hand looked for along the keyboard (``sweep``); palm searches on one tile size (:data:`SURVEY_TILE_SIDES`),
     as they repeat while a hand is missing. Measured effects: docs/speed.md."""
     return replace(params, anchor_every=params.survey_every, stretch=1, fill_motion=params.survey_motion,
-                   shrink=params.survey_shrink, sweep=True,
+                   sweep=True,
                    tiles=replace(params.tiles, keyboard_sides=SURVEY_TILE_SIDES))
 
 

@@ -17,6 +17,7 @@ from collections.abc import Callable, Iterable
 import numpy as np
 
 from apfd.hands.detect import HandDetector
+from apfd.hands.glimpse import far_shift, small_grey
 from apfd.hands.params import TrackerParams
 from apfd.hands.result import LEFT, RIGHT, HandTrack, RawTrack
 from apfd.hands.roi import Roi, roi_from_landmarks
@@ -77,6 +78,7 @@ def planned_pass(frames: Iterable[tuple[int, np.ndarray | LazyFrame]], plan: Pre
     det = detector if detector is not None else HandDetector()
     raw = survey.raw.copy()
     owner = _owners(raw)
+    seen = [np.flatnonzero(raw.ran[:, s] & (raw.owner[:, s] >= 0)) for s in (LEFT, RIGHT)]
     clock = {"decode": 0.0, "convert": 0.0, "landmarks": 0.0}
     batch: list[tuple[int, int, np.ndarray, Roi]] = []
     looked = 0
@@ -92,7 +94,8 @@ def planned_pass(frames: Iterable[tuple[int, np.ndarray | LazyFrame]], plan: Pre
         slots = plan.get(idx)
         if slots:
             image = as_bgr(frame)
-            batch += [(idx, s, image, roi_from_landmarks(survey.landmarks[idx, s])) for s in slots]
+            small = small_grey(image) if survey.glimpses is not None else None
+            batch += [(idx, s, image, _region(survey, idx, s, small, seen[s])) for s in slots]
             looked += len(slots)
             t2 = time.perf_counter()
             clock["convert"] += t2 - t1
@@ -114,6 +117,17 @@ def planned_pass(frames: Iterable[tuple[int, np.ndarray | LazyFrame]], plan: Pre
                     "cover_margin": params.cover_margin, "planned_looks": looked,
                     "survey_crops": survey.crops, "press_crops": crops_run(det)}
     return out
+
+
+def _region(survey: HandTrack, frame: int, slot: int, small: np.ndarray | None, seen: np.ndarray) -> Roi:
+    """Where to look for ``slot``'s hand in ``frame``: the survey's region there, moved to where the
+    hand's patch from the nearest frame the survey's model saw it in went (:mod:`apfd.hands.glimpse`)."""
+    expected = survey.landmarks[frame, slot]
+    roi = roi_from_landmarks(expected)
+    if survey.glimpses is None or small is None:
+        return roi
+    patch = survey.glimpses.nearest(frame, slot, seen)
+    return roi.moved(far_shift(patch.shift(small, expected), survey.glimpses.min_px)) if patch is not None else roi
 
 
 def _look(det: HandDetector, batch: list[tuple[int, int, np.ndarray, Roi]], survey: HandTrack, raw: RawTrack,

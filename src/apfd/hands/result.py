@@ -15,6 +15,7 @@ from apfd.hands.topology import N_LANDMARKS
 
 if TYPE_CHECKING:
     from apfd.hands.detect import Hand
+    from apfd.hands.glimpse import Glimpses
     from apfd.hands.slots import Track
 
 #: Hand slots: axis 1 of the landmarks and scores.
@@ -36,6 +37,9 @@ class HandTrack:
     raw: "RawTrack | None" = None
     #: landmark-model crops run to make this track; not saved
     crops: int = 0
+    #: the hands' patches where the model saw them (:class:`~apfd.hands.glimpse.Glimpses`; the
+    #: survey's, for the press looks); not saved
+    glimpses: "Glimpses | None" = None
 
     def fingerprint_parts(self) -> tuple:
         """The track's content for cache keys (``apfd.fingerprint``): not its timings."""

@@ -31,6 +31,12 @@ class Roi:
     size: float
     angle: float
 
+    def moved(self, shift: np.ndarray | None) -> "Roi":
+        """The region moved by ``shift`` (dx, dy image pixels; None: where it is)."""
+        if shift is None:
+            return self
+        return Roi(self.cx + float(shift[0]), self.cy + float(shift[1]), self.size, self.angle)
+
     def corners(self) -> np.ndarray:
         """The four corners in image pixels (crop TL, TR, BR, BL)."""
         local = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], np.float64)

@@ -23,6 +23,7 @@ import numpy as np
 
 from apfd.hands.detect import Hand, HandDetector
 from apfd.hands.fill import Filler
+from apfd.hands.glimpse import Glimpses, far_shift, small_grey
 from apfd.hands.params import TrackerParams
 from apfd.hands.result import HandTrack, RawTrack
 from apfd.hands.roi import Roi, roi_from_landmarks
@@ -50,7 +51,9 @@ def track_video(frames: Iterable[tuple[int, np.ndarray | LazyFrame]], n_frames: 
     params = params or TrackerParams(redetect_every=redetect_every)
     det = detector if detector is not None else HandDetector()
     raw = RawTrack(n_frames)
-    filler = Filler(det, raw, params, _key_width(keyboard))
+    key_width = _key_width(keyboard)
+    glimpses = Glimpses(params.glimpse * key_width) if params.glimpse is not None and key_width else None
+    filler = Filler(det, raw, params, key_width, glimpses)
     state = TrackState()
     clock = {"decode": 0.0, "landmarks": 0.0, "palm": 0.0}
     pending: list[tuple[int, np.ndarray]] = []  # frames since the last anchor
@@ -71,19 +74,21 @@ def track_video(frames: Iterable[tuple[int, np.ndarray | LazyFrame]], n_frames: 
             break
         idx, frame = pending.pop()  # the newest frame is the next anchor; the rest lie between
         image = as_bgr(frame)
+        small = small_grey(image) if glimpses is not None else None
         # the looks between earlier anchors share the model call of this anchor's tracks
         looks = filler.plan()
-        followed, found = follow(det, image, state, clock, looks.crops)
+        followed, found = follow(det, image, state, clock, looks.crops, _shifts(glimpses, state, small))
         filler.apply(looks, found)
         walked = bool(pending) and _must_walk(state.tracks, followed, params)
         if walked:
             for f, between in pending:
-                step(det, as_bgr(between), f, keyboard, state, params, clock)
-                raw.record(f, state.tracks)
+                between = as_bgr(between)
+                step(det, between, f, keyboard, state, params, clock)
+                _record(raw, glimpses, f, state, between)
             last, pending = pending[-1][0], []
             followed, _ = follow(det, image, state, clock)
         step(det, image, idx, keyboard, state, params, clock, followed)
-        raw.record(idx, state.tracks)
+        _record(raw, glimpses, idx, state, image, small)
         if last is not None:  # the first anchor keeps the first gap
             moved = filler.add(last, pending, idx)
             gap = _next_gap(gap, not (moved or walked), params)
@@ -98,19 +103,38 @@ def track_video(frames: Iterable[tuple[int, np.ndarray | LazyFrame]], n_frames: 
     out.timings = clock
     out.sampling = {"track_every": params.anchor_every, "fill_motion": params.fill_motion}
     out.raw = raw
+    out.glimpses = glimpses
     out.crops = crops_run(det)
     return out
 
 
+def _record(raw: RawTrack, glimpses: Glimpses | None, frame: int, state: TrackState, image: np.ndarray,
+            small: np.ndarray | None = None) -> None:
+    """The tracks' hands in ``frame`` into ``raw``, and their patches into ``glimpses``."""
+    raw.record(frame, state.tracks)
+    if glimpses is not None and state.tracks:
+        small = small if small is not None else small_grey(image)
+        for t in state.tracks:
+            glimpses.add(frame, t.slot, small, t.hand.landmarks, t.uid)
+
+
+def _shifts(glimpses: Glimpses | None, state: TrackState, small: np.ndarray | None) -> list[np.ndarray | None] | None:
+    """How far each track's hand moved since the model last saw it (:mod:`apfd.hands.glimpse`;
+    None where it did not move far or the match is unsure)."""
+    if glimpses is None or small is None:
+        return None
+    out: list[np.ndarray | None] = []
+    for t in state.tracks:
+        patch = glimpses.by_track.get(t.uid)
+        out.append(far_shift(patch.shift(small, t.hand.landmarks), glimpses.min_px) if patch is not None else None)
+    return out
+
+
 def _next_gap(gap: int, still: bool, params: TrackerParams) -> int:
-    """Frames to the next anchor. The motion tracker's spread out while the hands stay still (up
-    to ``stretch`` x ``anchor_every``) and are ``anchor_every`` again when one moves; with
-    ``shrink`` (the survey) they come closer while a hand moves (half as far each time, down to
-    ``anchor_every // shrink``) and spread back to ``anchor_every`` while the hands are still."""
+    """Frames to the next anchor: they spread out while the hands stay still (up to ``stretch`` x
+    ``anchor_every``) and are ``anchor_every`` again when one moves."""
     if params.anchor_every <= 1:
         return params.anchor_every
-    if params.shrink > 1:
-        return min(gap * 2, params.anchor_every) if still else max(params.anchor_every // params.shrink, gap // 2, 1)
     return min(gap * 2, params.anchor_every * params.stretch) if still else params.anchor_every
 
 
@@ -135,11 +159,14 @@ def _key_width(keyboard: KeyboardGeometry | None) -> float | None:
 
 
 def follow(det: HandDetector, image: np.ndarray, state: TrackState, clock: dict[str, float] | None = None,
-           extra: list[tuple[np.ndarray, Roi]] | None = None) -> tuple[list[Hand | None], list[Hand | None]]:
-    """Each track's hand in ``image``, looked for in the region of its last landmarks; and the
-    hands of ``extra`` crops (other frames' regions) answered in the same model call."""
+           extra: list[tuple[np.ndarray, Roi]] | None = None,
+           shifts: list[np.ndarray | None] | None = None) -> tuple[list[Hand | None], list[Hand | None]]:
+    """Each track's hand in ``image``, looked for in the region of its last landmarks (moved by
+    its ``shifts``, image pixels, where given); and the hands of ``extra`` crops (other frames'
+    regions) answered in the same model call."""
     extra = extra or []
-    crops = extra + [(image, roi_from_landmarks(t.hand.landmarks)) for t in state.tracks]
+    shifts = shifts or [None] * len(state.tracks)
+    crops = extra + [(image, roi_from_landmarks(t.hand.landmarks).moved(d)) for t, d in zip(state.tracks, shifts)]
     if not crops:
         return [], []
     t0 = time.perf_counter()

@@ -111,6 +111,7 @@ def survey_hands(info: VideoInfo, keyboard: KeyboardGeometry, frame_step: int, t
     frames = prefetch(iter_lazy_frames(info.path, step=frame_step), depth=_queue_depth(info))
     with _opencv_threads(1):
         track = track_video(frames, info.n_frames, keyboard, progress=report, params=tracker, spacing=frame_step)
+    track.glimpses = None  # the hands' patches serve a survey's press looks only (not kept in the cache)
     return track.interpolated(frame_step) if frame_step > 1 else track
 
 

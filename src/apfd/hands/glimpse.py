@@ -1,0 +1,115 @@
+"""A moved hand's region re-found without the model: the hand's patch matched in a small grey frame.
+
+Between two frames the landmark model saw, a gliding hand leaves the region its last landmarks give
+(the motion tracker's anchors are 3-6 frames apart, the survey's 12; a hand glides several white
+keys in that time), and the tracker would walk the frames between and sweep or search for it.
+Before the model looks for it, the hand's patch where the model last saw it (a quarter-size grey
+copy of its box) is matched (normalised cross-correlation) around where the hand is expected, and
+the region is moved by the match's displacement where that is sure and large: a fraction of a
+millisecond against ~10 ms for a model crop, and the model still re-centres the region on the
+hand it finds. Measured effects: docs/speed.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+#: the grey copies' scale (a 1280x720 frame: 320x180)
+SCALE = 0.25
+#: a match below this correlation is not sure: the region stays
+MIN_MATCH = 0.5
+#: how far around the expected box the patch is looked for, in box widths (x) and heights (y)
+REACH = (1.5, 0.5)
+#: a patch narrower or lower than this (small pixels) is not matched
+MIN_SIDE = 6
+
+
+def small_grey(image: np.ndarray) -> np.ndarray:
+    """The frame as a quarter-size grey image (what patches are cut from and matched in)."""
+    grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
+    return cv2.resize(grey, None, fx=SCALE, fy=SCALE, interpolation=cv2.INTER_AREA)
+
+
+def _box(landmarks: np.ndarray, shape: tuple[int, ...]) -> tuple[int, int, int, int] | None:
+    """The landmarks' bounding box in a small image's pixels, clipped to it (None if too small)."""
+    p = np.asarray(landmarks, np.float64)[:, :2] * SCALE
+    if not np.isfinite(p).all():
+        return None
+    x0, y0 = np.maximum(np.floor(p.min(axis=0)), 0).astype(int)
+    x1 = int(min(np.ceil(p[:, 0].max()), shape[1]))
+    y1 = int(min(np.ceil(p[:, 1].max()), shape[0]))
+    if x1 - x0 < MIN_SIDE or y1 - y0 < MIN_SIDE:
+        return None
+    return int(x0), int(y0), x1, y1
+
+
+@dataclass(frozen=True)
+class Patch:
+    """A hand's look in a small grey frame, and where it lay there (small pixels, top left)."""
+
+    pixels: np.ndarray
+    x: int
+    y: int
+
+    @classmethod
+    def cut(cls, small: np.ndarray, landmarks: np.ndarray) -> "Patch | None":
+        box = _box(landmarks, small.shape)
+        if box is None:
+            return None
+        x0, y0, x1, y1 = box
+        return cls(small[y0:y1, x0:x1].copy(), x0, y0)
+
+    def shift(self, small: np.ndarray, expected: np.ndarray) -> np.ndarray | None:
+        """How far (image pixels, dx dy) the hand lies from ``expected`` (landmarks where it is
+        thought to be) in ``small``, by the best match of the patch around there; None if unsure."""
+        box = _box(expected, small.shape)
+        if box is None:
+            return None
+        h, w = self.pixels.shape
+        ex = int(round(np.asarray(expected, np.float64)[:, 0].min() * SCALE))
+        ey = int(round(np.asarray(expected, np.float64)[:, 1].min() * SCALE))
+        mx, my = int(REACH[0] * w), int(REACH[1] * h)
+        x0, y0 = max(ex - mx, 0), max(ey - my, 0)
+        x1, y1 = min(ex + w + mx, small.shape[1]), min(ey + h + my, small.shape[0])
+        if x1 - x0 < w or y1 - y0 < h:
+            return None
+        score = cv2.matchTemplate(small[y0:y1, x0:x1], self.pixels, cv2.TM_CCOEFF_NORMED)
+        _, best, _, at = cv2.minMaxLoc(score)
+        if not best >= MIN_MATCH:
+            return None
+        return np.array([x0 + at[0] - ex, y0 + at[1] - ey], np.float64) / SCALE
+
+
+@dataclass
+class Glimpses:
+    """The hands' patches where the model saw them, by (frame, slot), and by track; a region is
+    moved only by more than ``min_px`` image pixels (smaller moves the model follows anyway)."""
+
+    min_px: float
+    by_frame: dict[tuple[int, int], Patch] = field(default_factory=dict)
+    by_track: dict[int, Patch] = field(default_factory=dict)
+
+    def add(self, frame: int, slot: int, small: np.ndarray, landmarks: np.ndarray, track: int | None = None) -> None:
+        patch = Patch.cut(small, landmarks)
+        if patch is None:
+            return
+        self.by_frame[(frame, slot)] = patch
+        if track is not None:
+            self.by_track[track] = patch
+
+    def nearest(self, frame: int, slot: int, frames: np.ndarray) -> Patch | None:
+        """The patch of ``slot`` at the frame of ``frames`` (sorted, where the model saw it) nearest ``frame``."""
+        if not len(frames):
+            return None
+        i = int(np.searchsorted(frames, frame))
+        near = [frames[j] for j in (i - 1, i) if 0 <= j < len(frames)]
+        f = min(near, key=lambda g: abs(int(g) - frame))
+        return self.by_frame.get((int(f), slot))
+
+
+def far_shift(shift: np.ndarray | None, min_px: float) -> np.ndarray | None:
+    """``shift`` where it is larger than ``min_px`` (smaller ones leave the region where it was)."""
+    return shift if shift is not None and float(np.hypot(*shift)) > min_px else None
