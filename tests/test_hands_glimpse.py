@@ -93,7 +93,7 @@ def test_a_patch_is_found_where_the_hand_moved_and_not_where_it_is_gone() -> Non
 def run_survey(wrists: dict, n: int, glimpse: float | None):
     det = PaintedDetector(script_of(wrists))
     frames = ((i, paint(i, wrists[i])) for i in range(n))
-    params = survey_params(TrackerParams(glimpse=glimpse))
+    params = survey_params(TrackerParams(survey_glimpse=glimpse))
     return track_video(frames, n, KB, det, params=params), det  # type: ignore[arg-type]
 
 
@@ -131,7 +131,8 @@ def test_the_motion_tracker_finds_a_hand_that_leapt_between_anchors_without_a_se
     np.testing.assert_allclose(track.landmarks[:, RIGHT, 0, 0], truth, atol=2.0)
     assert det.palm_calls == [0] and det.crops < det_without.crops
     assert np.isfinite(without.landmarks[:, RIGHT, 0, 0]).all()  # found again without it, at more cost
-    assert TrackerParams().glimpse == 0.5  # on by default
+    # off in the motion tracker by default (its notes stay as they were), on in the survey's
+    assert TrackerParams().glimpse is None and survey_params(TrackerParams()).glimpse == 0.5
 
 
 def test_a_press_is_looked_at_where_the_hands_patch_went_since_the_survey_saw_it() -> None:

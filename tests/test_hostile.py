@@ -391,3 +391,34 @@ def test_a_signal_raises_stopped_but_waits_for_a_shielded_commit():
         assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
     finally:
         stop.reset()
+
+
+def test_an_error_while_stopping_is_reported_as_the_stop(capsys):
+    """A signal's stop can race a call that then fails (the temporary server's API, under load): the
+    command still ends with the stop's one line and 128 + the signal, not an internal error."""
+    import typer
+
+    from apfd import stop
+    from apfd.cli.common import one_line_errors
+
+    @one_line_errors
+    def command() -> None:
+        stop.request("SIGINT")
+        raise RuntimeError("Failed to reach API at http://127.0.0.1:1/api/")
+
+    @one_line_errors
+    def broken() -> None:
+        raise RuntimeError("a bug")
+
+    stop.reset()
+    try:
+        with pytest.raises(typer.Exit) as exc:
+            command()
+        assert exc.value.exit_code == 130
+        assert capsys.readouterr().err.strip() == f"apfd: error: {stop.message()}"
+        stop.reset()
+        with pytest.raises(typer.Exit) as exc:  # without a stop it is still an internal error
+            broken()
+        assert exc.value.exit_code == 1 and "internal error: RuntimeError: a bug" in capsys.readouterr().err
+    finally:
+        stop.reset()

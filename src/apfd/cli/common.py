@@ -11,6 +11,7 @@ from typing import Annotated, Optional
 import typer
 from rich.console import Console
 
+from apfd import stop
 from apfd.errors import ApfdError
 
 err = Console(stderr=True, soft_wrap=True)  # a line is a line: no hard wraps when piped
@@ -58,6 +59,9 @@ def one_line_errors(fn):
         except (typer.Exit, typer.Abort, KeyboardInterrupt):
             raise
         except Exception as exc:
+            if stop.requested():  # failed while stopping (a Prefect API call that raced the stop): it stopped
+                print(f"apfd: error: {stop.message()}", file=sys.stderr)
+                raise typer.Exit(stop.stopped().exit_code) from None
             if os.environ.get("APFD_DEBUG"):
                 raise
             first = (str(exc).splitlines() or [""])[0]

@@ -53,8 +53,10 @@ class TrackerParams:
     sweep: bool = False
     #: a tracked hand's region is moved where the hand's patch went (:mod:`apfd.hands.glimpse`)
     #: when that is more than this many white keys from where the model last saw it, before the
-    #: model looks (None: never); both trackers and the press looks
-    glimpse: float | None = 0.5
+    #: model looks (None: never). The survey's and so the press looks' is ``survey_glimpse``; the
+    #: motion tracker's is off, so the default's notes stay as they were (docs/speed.md)
+    glimpse: float | None = None
+    survey_glimpse: float | None = 0.5
     press_frames: int = 1
     cover_margin: float = 2.0
     #: palm search tiles: the keyboard band alone when known (searches repeat
@@ -64,12 +66,12 @@ class TrackerParams:
 
 def survey_params(params: TrackerParams) -> TrackerParams:
     """The survey pass's tracker: anchors ``survey_every`` frames apart (a hand that moved is
-    looked for where its patch went, ``glimpse``, as the motion tracker's); looks between anchors
+    looked for where its patch went, ``survey_glimpse``); looks between anchors
     only where a hand moved more than ``survey_motion`` white keys, came, went or changed track; a
     lost hand looked for along the keyboard (``sweep``); palm searches on one tile size (:data:`SURVEY_TILE_SIDES`),
     as they repeat while a hand is missing. Measured effects: docs/speed.md."""
     return replace(params, anchor_every=params.survey_every, stretch=1, fill_motion=params.survey_motion,
-                   sweep=True,
+                   sweep=True, glimpse=params.survey_glimpse,
                    tiles=replace(params.tiles, keyboard_sides=SURVEY_TILE_SIDES))
 
 
