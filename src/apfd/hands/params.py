@@ -66,9 +66,9 @@ class TrackerParams:
 
 def survey_params(params: TrackerParams) -> TrackerParams:
     """The survey pass's tracker: anchors ``survey_every`` frames apart (a hand that moved is
-    looked for where its patch went, ``survey_glimpse``); looks between anchors
-    only where a hand moved more than ``survey_motion`` white keys, came, went or changed track; a
-    lost hand looked for along the keyboard (``sweep``); palm searches on one tile size (:data:`SURVEY_TILE_SIDES`),
+    looked for where its patch went, ``survey_glimpse``); looks between anchors only where a hand
+    moved more than ``survey_motion`` white keys, came, went or changed track; a lost hand looked
+    for along the keyboard (``sweep``); palm searches on one tile size (:data:`SURVEY_TILE_SIDES`),
     as they repeat while a hand is missing. Measured effects: docs/speed.md."""
     return replace(params, anchor_every=params.survey_every, stretch=1, fill_motion=params.survey_motion,
                    sweep=True, glimpse=params.survey_glimpse,

@@ -8,7 +8,8 @@ Hands keep their Left/Right slot (:mod:`apfd.hands.slots`).
 The tracker itself steps on every ``anchor_every``-th frame (3; up to twice as far
 apart while the hands stay still). Between two such anchors the landmark model runs
 only where interpolation would not do (:mod:`apfd.hands.fill`); a hand lost across the
-gap makes the tracker walk the gap frame by frame. The models' landmarks are then
+gap makes the tracker walk the gap frame by frame. With ``glimpse`` (the survey's) a hand that
+moved is first looked for where its patch went (:mod:`apfd.hands.glimpse`). The models' landmarks are then
 smoothed (:mod:`apfd.hands.smoothing`) into a :class:`~apfd.hands.result.HandTrack`;
 the knobs are :class:`~apfd.hands.params.TrackerParams`, their measured effects in
 docs/speed.md.
