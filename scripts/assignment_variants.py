@@ -8,7 +8,8 @@ data/variants/report.json.
     .venv/bin/python scripts/assignment_variants.py [SECONDS] [--tracker motion|notes]
 
 ``--tracker notes`` tracks the hands with note-planned model frames (``--model-frames notes``,
-the presses planned at the true offset; saved as hands-notes.npz) instead of the motion tracker.
+the presses planned at the true offset) instead of the motion tracker. The tracks are saved per
+code, models and tracker parameters (``apfd.synth.suite.track_file``).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from apfd.assignment.assigner import AssignParams
 from apfd.assignment.evaluate import evaluate, load_fingering
 from apfd.hands.result import HandTrack
 from apfd.hands.params import TrackerParams
-from apfd.synth.suite import SUITE, render_case
+from apfd.synth.suite import SUITE, render_case, track_file
 
 ROOT = Path(__file__).resolve().parents[1]
 #: issue 20 part 3's evidence (docs/assignment.md, "Landmarks that are wrong"), off
@@ -60,11 +61,7 @@ SIGMA_SCALES = (1.0, 0.75, 0.5, 0.35, 0.25)  # calibration_scale: the output Gau
 
 def prepared(name: str, seconds: float, tracker: TrackerParams):
     d, offset = render_case(ROOT / "data" / "variants", name, seconds)
-    return (d, *tracked(d / "video.mp4", d / "midi.mid", d / _track_name(tracker), offset, tracker), offset)
-
-
-def _track_name(tracker: TrackerParams) -> str:
-    return "hands.npz" if tracker.model_frames == "motion" else "hands-notes.npz"
+    return (d, *tracked(d / "video.mp4", d / "midi.mid", track_file(d, tracker), offset, tracker), offset)
 
 
 def tracked(video: Path, midi: Path, track_file: Path, offset: float, tracker: TrackerParams):
@@ -84,7 +81,7 @@ def bach(tracker: TrackerParams):
         return None
     d = ROOT / "data" / "variants" / "bach"
     d.mkdir(parents=True, exist_ok=True)
-    return (*tracked(src / "video.mp4", src / "midi.mid", d / _track_name(tracker), -6.089, tracker), -6.089,
+    return (*tracked(src / "video.mp4", src / "midi.mid", track_file(d, tracker), -6.089, tracker), -6.089,
             load_fingering(src / "fingering.jsonl"))
 
 

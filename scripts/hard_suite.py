@@ -3,7 +3,7 @@ sure, calibration error, for paper mode, the previous default and the current de
 
 Renders the cases once into data/hard/ (``apfd.synth.suite.HARD_SUITE``: adjacent fingers over
 adjacent keys, hovering neighbours, the fingertip drawn on the nail away from the contact point),
-tracks the hands once per video (data/hard/CASE/hands.npz), adds seeded landmark noise, then
+tracks the hands once per video and tracker (data/hard/CASE/hands-KEY.npz), adds seeded landmark noise, then
 scores each mode on the same landmarks with the true offset. Prints Markdown tables and writes
 data/hard/report.json.
 
@@ -28,7 +28,7 @@ from apfd.hands.params import TrackerParams  # noqa: E402
 from apfd.hands.result import HandTrack  # noqa: E402
 from apfd.keyboard.geometry import KeyboardGeometry  # noqa: E402
 from apfd.pipeline import stages  # noqa: E402
-from apfd.synth.suite import HARD_SUITE, render_hard_case  # noqa: E402
+from apfd.synth.suite import HARD_SUITE, render_hard_case, track_file  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 #: landmark jitter added to the tracked hands, as a share of a white key (seeded per case)
@@ -72,14 +72,13 @@ def metrics(table, truth: pl.DataFrame) -> dict:
 def load_case(name: str, tracker: TrackerParams):
     """The case's inputs, its true keyboard (meta.json: the suite measures the assignment, not the
     keyboard detection), the tracked hands with landmark noise, the truth. The hands are cached per
-    tracker setting: hands.npz for the motion tracker (the default), hands-notes-P-M.npz for note-planned frames (P press frames, cover margin M), planned
-    at the true offset."""
+    code, models and tracker parameters (``apfd.synth.suite.track_file``; note-planned frames
+    planned at the true offset)."""
     seed = HARD_SUITE[name][0]
     d, offset = render_hard_case(ROOT / "data" / "hard", name)
     info, notes = stages.read_inputs(d / "video.mp4", d / "midi.mid")
     kb = KeyboardGeometry.from_json(json.loads((d / "meta.json").read_text())["keyboard"])
-    cached = d / (f"hands-notes-{tracker.press_frames}-{tracker.cover_margin:g}.npz"
-                  if tracker.model_frames != "motion" else "hands.npz")
+    cached = track_file(d, tracker)
     if not cached.is_file():
         stages.hands_and_alignment(info, kb, notes, tracker, offset=offset)[0].save(cached)
     track = HandTrack.load(cached)

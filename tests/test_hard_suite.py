@@ -114,3 +114,12 @@ def test_a_hovering_finger_never_stretches_the_hand():
                 gaps = np.abs(np.diff(g.pos[:, 0]))
                 assert abs(g.pos[4, 0] - g.pos[0, 0]) <= sum(REACH) + 1e-6, name
                 assert gaps[1:].max() <= max(REACH[1:]) + 0.8, name
+
+
+def test_an_experiments_saved_track_is_named_by_the_tracker_it_came_from(tmp_path):
+    from apfd.hands.params import TrackerParams
+    from apfd.synth.suite import track_file
+
+    motion, notes = track_file(tmp_path, TrackerParams()), track_file(tmp_path, TrackerParams(model_frames="notes"))
+    assert motion == track_file(tmp_path, TrackerParams()) and motion.parent == tmp_path
+    assert len({motion, notes, track_file(tmp_path, TrackerParams(survey_glimpse=None))}) == 3

@@ -22,6 +22,15 @@ SUITE: dict[str, tuple[int, dict]] = {  # name: (seed, render options)
 }
 
 
+def track_file(case: Path, tracker: object) -> Path:
+    """Where an experiment keeps a case's tracked hands: named by the code, the models and the
+    tracker's parameters, so a changed tracker or model never reads another's saved track."""
+    from apfd.fingerprint import code_version, fingerprint
+    from apfd.models import model_sha256s
+
+    return case / f"hands-{fingerprint(code_version(), model_sha256s(), tracker)[:16]}.npz"
+
+
 def case_dir(root: Path, name: str) -> Path:
     return Path(root) / name.replace(" ", "-").replace("+", "and")
 
