@@ -37,7 +37,8 @@ def paint(index: int, wrists: list[tuple[float, float]]) -> np.ndarray:
     img = keyboard_background()
     for x, y in wrists:
         x0, y0 = int(x) - 65, int(y) - 110
-        img[y0 : y0 + 130, x0 : x0 + 130] = SKIN
+        cut = max(0, -x0)  # a hand reaching past the left edge
+        img[y0 : y0 + 130, x0 + cut : x0 + 130] = SKIN[:, cut:]
     img[0, 0] = (index % 256, index // 256, 0)
     return img
 
@@ -88,6 +89,18 @@ def test_a_patch_is_found_where_the_hand_moved_and_not_where_it_is_gone() -> Non
     assert shift is not None and np.allclose(shift, (80.0, 4.0), atol=1.0 / SCALE)
     assert np.allclose(patch.shift(small_grey(before), at), (0.0, 0.0))
     assert patch.shift(small_grey(keyboard_background()), at) is None  # nothing like it there: unsure
+
+
+def test_a_hand_reaching_past_the_frames_edge_is_not_taken_to_have_moved() -> None:
+    at = hand_landmarks((30.0, 380.0), True)  # its box reaches ~18 px past the left edge
+    frame = paint(0, [(40.0, 380.0)])
+    patch = Patch.cut(small_grey(frame), at)
+    assert patch is not None and patch.dx > 0  # cut at the edge
+    shift = patch.shift(small_grey(frame), at)
+    assert shift is not None and np.allclose(shift, (0.0, 0.0), atol=1.0 / SCALE)
+    moved = paint(1, [(100.0, 380.0)])
+    shift = patch.shift(small_grey(moved), at)
+    assert shift is not None and abs(shift[0] - 60.0) <= 1.0 / SCALE + 1.0
 
 
 def run_survey(wrists: dict, n: int, glimpse: float | None):

@@ -33,6 +33,12 @@ def small_grey(image: np.ndarray) -> np.ndarray:
     return cv2.resize(grey, None, fx=SCALE, fy=SCALE, interpolation=cv2.INTER_AREA)
 
 
+def _corner(landmarks: np.ndarray) -> np.ndarray | None:
+    """The landmarks' box's top-left corner in small pixels (unclipped; None if not finite)."""
+    p = np.asarray(landmarks, np.float64)[:, :2] * SCALE
+    return p.min(axis=0) if np.isfinite(p).all() else None
+
+
 def _box(landmarks: np.ndarray, shape: tuple[int, ...]) -> tuple[int, int, int, int] | None:
     """The landmarks' bounding box in a small image's pixels, clipped to it (None if too small)."""
     p = np.asarray(landmarks, np.float64)[:, :2] * SCALE
@@ -48,32 +54,33 @@ def _box(landmarks: np.ndarray, shape: tuple[int, ...]) -> tuple[int, int, int, 
 
 @dataclass(frozen=True)
 class Patch:
-    """A hand's look in a small grey frame, and where it lay there (small pixels, top left)."""
+    """A hand's look in a small grey frame: its pixels, cut from the landmarks' box clipped to the
+    frame, and where the cut lies from the box's unclipped corner (small pixels; > 0 where the
+    hand reached past the frame's top or left edge)."""
 
     pixels: np.ndarray
-    x: int
-    y: int
+    dx: float
+    dy: float
 
     @classmethod
     def cut(cls, small: np.ndarray, landmarks: np.ndarray) -> "Patch | None":
-        box = _box(landmarks, small.shape)
-        if box is None:
+        box, corner = _box(landmarks, small.shape), _corner(landmarks)
+        if box is None or corner is None:
             return None
         x0, y0, x1, y1 = box
-        return cls(small[y0:y1, x0:x1].copy(), x0, y0)
+        return cls(small[y0:y1, x0:x1].copy(), x0 - float(corner[0]), y0 - float(corner[1]))
 
     def shift(self, small: np.ndarray, expected: np.ndarray) -> np.ndarray | None:
         """How far (image pixels, dx dy) the hand lies from ``expected`` (landmarks where it is
         thought to be) in ``small``, by the best match of the patch around there; None if unsure."""
-        box = _box(expected, small.shape)
-        if box is None:
+        corner = _corner(expected)
+        if corner is None:
             return None
         h, w = self.pixels.shape
-        ex = int(round(np.asarray(expected, np.float64)[:, 0].min() * SCALE))
-        ey = int(round(np.asarray(expected, np.float64)[:, 1].min() * SCALE))
+        ex, ey = corner[0] + self.dx, corner[1] + self.dy  # where the patch would lie unmoved
         mx, my = int(REACH[0] * w), int(REACH[1] * h)
-        x0, y0 = max(ex - mx, 0), max(ey - my, 0)
-        x1, y1 = min(ex + w + mx, small.shape[1]), min(ey + h + my, small.shape[0])
+        x0, y0 = max(int(round(ex)) - mx, 0), max(int(round(ey)) - my, 0)
+        x1, y1 = min(int(round(ex)) + w + mx, small.shape[1]), min(int(round(ey)) + h + my, small.shape[0])
         if x1 - x0 < w or y1 - y0 < h:
             return None
         score = cv2.matchTemplate(small[y0:y1, x0:x1], self.pixels, cv2.TM_CCOEFF_NORMED)
