@@ -33,17 +33,14 @@ def small_grey(image: np.ndarray) -> np.ndarray:
     return cv2.resize(grey, None, fx=SCALE, fy=SCALE, interpolation=cv2.INTER_AREA)
 
 
-def _corner(landmarks: np.ndarray) -> np.ndarray | None:
-    """The landmarks' box's top-left corner in small pixels (unclipped; None if not finite)."""
+def _small(landmarks: np.ndarray) -> np.ndarray | None:
+    """The landmarks' x, y in small pixels (None if any is not finite)."""
     p = np.asarray(landmarks, np.float64)[:, :2] * SCALE
-    return p.min(axis=0) if np.isfinite(p).all() else None
+    return p if np.isfinite(p).all() else None
 
 
-def _box(landmarks: np.ndarray, shape: tuple[int, ...]) -> tuple[int, int, int, int] | None:
-    """The landmarks' bounding box in a small image's pixels, clipped to it (None if too small)."""
-    p = np.asarray(landmarks, np.float64)[:, :2] * SCALE
-    if not np.isfinite(p).all():
-        return None
+def _box(p: np.ndarray, shape: tuple[int, ...]) -> tuple[int, int, int, int] | None:
+    """The bounding box of points ``p`` (small pixels), clipped to a small image (None if too small)."""
     x0, y0 = np.maximum(np.floor(p.min(axis=0)), 0).astype(int)
     x1 = int(min(np.ceil(p[:, 0].max()), shape[1]))
     y1 = int(min(np.ceil(p[:, 1].max()), shape[0]))
@@ -64,18 +61,21 @@ class Patch:
 
     @classmethod
     def cut(cls, small: np.ndarray, landmarks: np.ndarray) -> "Patch | None":
-        box, corner = _box(landmarks, small.shape), _corner(landmarks)
-        if box is None or corner is None:
+        p = _small(landmarks)
+        box = _box(p, small.shape) if p is not None else None
+        if p is None or box is None:
             return None
         x0, y0, x1, y1 = box
+        corner = p.min(axis=0)
         return cls(small[y0:y1, x0:x1].copy(), x0 - float(corner[0]), y0 - float(corner[1]))
 
     def shift(self, small: np.ndarray, expected: np.ndarray) -> np.ndarray | None:
         """How far (image pixels, dx dy) the hand lies from ``expected`` (landmarks where it is
         thought to be) in ``small``, by the best match of the patch around there; None if unsure."""
-        corner = _corner(expected)
-        if corner is None:
+        p = _small(expected)
+        if p is None:
             return None
+        corner = p.min(axis=0)
         h, w = self.pixels.shape
         ex, ey = corner[0] + self.dx, corner[1] + self.dy  # where the patch would lie unmoved
         mx, my = int(REACH[0] * w), int(REACH[1] * h)

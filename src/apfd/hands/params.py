@@ -42,7 +42,7 @@ class TrackerParams:
     #: a second pass runs the landmark model on the first ``press_frames`` frames of each note's
     #: press, for the hand(s) within ``cover_margin`` white keys of its key. ``model_frames``:
     #: "notes" for that (``--model-frames notes``), "motion" (the default) for the motion tracker
-    #: above; notes lost 0.6 % of the synthetic suite's notes with the offset given (docs/speed.md)
+    #: above; notes still lose a note here and there on the synthetic suites (docs/speed.md)
     model_frames: str = "motion"
     survey_every: int = 12
     #: the survey looks between its anchors where a wrist or fingertip moved more than this many
