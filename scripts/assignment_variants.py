@@ -5,7 +5,7 @@ hand tracking once per video, then scores every variant on the same fingertips w
 true offset, so the table isolates the assignment. Prints a Markdown table and writes
 data/variants/report.json.
 
-    .venv/bin/python scripts/assignment_variants.py [SECONDS] [--tracker motion|notes]
+    .venv/bin/python scripts/assignment_variants.py [SECONDS] [--tracker motion|notes] [--set NAME=VALUE ...]
 
 ``--tracker notes`` tracks the hands with note-planned model frames (``--model-frames notes``,
 the presses planned at the true offset) instead of the motion tracker. The tracks are saved per
@@ -29,7 +29,7 @@ from apfd.pipeline.params import KEYBOARD_FRAMES
 from apfd.assignment.assigner import AssignParams
 from apfd.assignment.evaluate import evaluate, load_fingering
 from apfd.hands.result import HandTrack
-from apfd.hands.params import TrackerParams
+from apfd.hands.params import TrackerParams, with_settings
 from apfd.synth.suite import SUITE, render_case, track_file
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -132,5 +132,11 @@ if __name__ == "__main__":
     ap.add_argument("seconds", nargs="?", type=float, default=20.0)
     ap.add_argument("--tracker", choices=("motion", "notes"), default="motion",
                     help="the motion tracker (the default) or note-planned model frames")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="a TrackerParams field, for a tracker variant (scripts/tracker_variant.py)")
     args = ap.parse_args()
-    main(args.seconds, TrackerParams(model_frames=args.tracker))
+    try:
+        tracker = with_settings(TrackerParams(model_frames=args.tracker), args.set)
+    except ValueError as e:
+        sys.exit(f"assignment_variants: {e}")
+    main(args.seconds, tracker)

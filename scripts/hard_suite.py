@@ -7,7 +7,7 @@ tracks the hands once per video and tracker (data/hard/CASE/hands-KEY.npz), adds
 scores each mode on the same landmarks with the true offset. Prints Markdown tables and writes
 data/hard/report.json.
 
-    .venv/bin/python scripts/hard_suite.py [--only CASE ...] [--search]
+    .venv/bin/python scripts/hard_suite.py [--only CASE ...] [--search] [--tracker notes] [--set NAME=VALUE ...]
 
 ``--search`` also runs the offset search (no hint) and reports its error per case.
 """
@@ -24,7 +24,7 @@ import polars as pl
 
 from apfd.assignment.assigner import AssignParams  # noqa: E402
 from apfd.assignment.evaluate import evaluate, load_fingering  # noqa: E402
-from apfd.hands.params import TrackerParams  # noqa: E402
+from apfd.hands.params import TrackerParams, with_settings  # noqa: E402
 from apfd.hands.result import HandTrack  # noqa: E402
 from apfd.keyboard.geometry import KeyboardGeometry  # noqa: E402
 from apfd.pipeline import stages  # noqa: E402
@@ -125,9 +125,14 @@ def main() -> None:
     ap.add_argument("--tracker", choices=("motion", "notes"), default="motion",
                     help="the motion tracker (the default) or note-planned model frames")
     ap.add_argument("--press-frames", type=int, default=TrackerParams().press_frames)
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="a TrackerParams field, for a tracker variant (scripts/tracker_variant.py)")
     args = ap.parse_args()
     names = args.only or list(HARD_SUITE)
-    tracker = TrackerParams(model_frames=args.tracker, press_frames=args.press_frames)
+    try:
+        tracker = with_settings(TrackerParams(model_frames=args.tracker, press_frames=args.press_frames), args.set)
+    except ValueError as e:
+        sys.exit(f"hard_suite: {e}")
     report = {}
     for name in names:
         report[name] = run_case(name, MODES, args.search, tracker)

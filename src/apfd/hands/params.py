@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from collections.abc import Iterable
+from dataclasses import dataclass, field, fields, replace
 
 from apfd.hands.detect import KEYBOARD_TILE_SIDES, TilePlan
 
@@ -82,3 +83,41 @@ def plans_notes(params: TrackerParams, frame_step: int) -> bool:
     """Whether the landmark model's frames are planned from the notes (``model_frames``; never with
     a frame step above 1)."""
     return params.model_frames == "notes" and frame_step == 1
+
+
+def with_settings(params: TrackerParams, settings: Iterable[str]) -> TrackerParams:
+    """``params`` with ``NAME=VALUE`` settings (the experiment scripts' ``--set``), each value read
+    as its field's type (``none`` for an optional one); ValueError, in one line, for an unknown
+    name, a field that is not a number, a word or a switch, or a value of the wrong type."""
+    kinds = {f.name: str(f.type) for f in fields(TrackerParams)}
+    changes: dict[str, object] = {}
+    for setting in settings:
+        name, sep, text = setting.partition("=")
+        name, text = name.strip(), text.strip()
+        if not sep or name not in kinds:
+            raise ValueError(f"not a tracker setting: {setting!r} (NAME=VALUE, NAME one of "
+                             f"{', '.join(n for n, k in kinds.items() if _reader(k))})")
+        read = _reader(kinds[name])
+        if read is None:
+            raise ValueError(f"{name} cannot be set from the command line")
+        try:
+            changes[name] = None if text.lower() == "none" and "None" in kinds[name] else read(text)
+        except ValueError:
+            raise ValueError(f"{name} wants {kinds[name]}, not {text!r}") from None
+    if changes.get("model_frames", MODEL_FRAMES[0]) not in MODEL_FRAMES:
+        raise ValueError(f"model_frames must be one of {', '.join(MODEL_FRAMES)}, not {changes['model_frames']!r}")
+    return replace(params, **changes)
+
+
+def _switch(text: str) -> bool:
+    if text.lower() in ("1", "true", "yes", "on"):
+        return True
+    if text.lower() in ("0", "false", "no", "off"):
+        return False
+    raise ValueError(text)
+
+
+def _reader(kind: str):
+    """How a setting of a field annotated ``kind`` is read from text (None: it is not settable)."""
+    base = kind.replace(" | None", "")
+    return {"int": int, "float": float, "str": str, "bool": _switch}.get(base)
