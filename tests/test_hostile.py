@@ -372,6 +372,7 @@ def test_a_signal_raises_stopped_but_waits_for_a_shielded_commit():
 
     from apfd import stop
 
+    sigint_before = signal.getsignal(signal.SIGINT)  # SIG_IGN when pytest was started in the background
     stop.reset()
     try:
         with stop.on_signals():
@@ -388,7 +389,7 @@ def test_a_signal_raises_stopped_but_waits_for_a_shielded_commit():
                 os.kill(os.getpid(), signal.SIGINT)
                 time.sleep(1)
         assert exc.value.exit_code == 130
-        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+        assert signal.getsignal(signal.SIGINT) is sigint_before  # restored
     finally:
         stop.reset()
 
@@ -422,3 +423,36 @@ def test_an_error_while_stopping_is_reported_as_the_stop(capsys):
         assert exc.value.exit_code == 1 and "internal error: RuntimeError: a bug" in capsys.readouterr().err
     finally:
         stop.reset()
+
+
+def test_log_records_that_cannot_be_delivered_while_stopping_print_no_traceback(capsys):
+    """Once a stop is requested the temporary Prefect server goes down under the API log handler:
+    a record it cannot deliver is dropped, not printed as ``--- Logging error ---`` with a traceback
+    (the user's one line is the stop message). Before a stop, and after reset, such errors still print."""
+    import logging
+
+    from apfd import stop
+
+    class Unreachable(logging.Handler):
+        def emit(self, record):
+            try:
+                raise ConnectionError("All connection attempts failed")
+            except Exception:
+                self.handleError(record)
+
+    log = logging.getLogger("apfd.test.unreachable")
+    log.propagate = False
+    log.addHandler(Unreachable())
+    try:
+        stop.reset()
+        log.warning("%d videos on %s", 3, "a server")
+        assert "Traceback" in capsys.readouterr().err
+        stop.request("SIGTERM")
+        log.warning("%d videos on %s", 3, "a server")
+        assert capsys.readouterr().err == ""
+        stop.reset()
+        log.warning("%d videos on %s", 3, "a server")
+        assert "Traceback" in capsys.readouterr().err
+    finally:
+        stop.reset()
+        log.handlers.clear()

@@ -12,6 +12,7 @@ ends the process at once (``os._exit``), after stopping the temporary Prefect se
 
 from __future__ import annotations
 
+import logging
 import os
 import signal
 import threading
@@ -25,6 +26,7 @@ _lock = threading.Lock()
 _shield_depth = 0
 _owner_depth = 0  # handlers that raise Stopped themselves (the CLI's), installed now
 _signal_name: str | None = None
+_raise_log_errors = logging.raiseExceptions
 #: called on a second signal before the process exits (the temporary server's stop)
 _on_exit: list[Callable[[], None]] = []
 
@@ -40,14 +42,19 @@ def requested() -> bool:
 
 
 def request(name: str = "SIGTERM") -> None:
+    """Note a stop. Log records that cannot be delivered from now on (the temporary Prefect server
+    is going down under the log handler's feet) are dropped silently rather than printed as a
+    ``--- Logging error ---`` traceback: the one line the user gets is :func:`message`."""
     global _signal_name
     _signal_name = _signal_name or name
+    logging.raiseExceptions = False
     _STOP.set()
 
 
 def reset() -> None:
     global _signal_name
     _signal_name = None
+    logging.raiseExceptions = _raise_log_errors
     _STOP.clear()
 
 
