@@ -456,3 +456,25 @@ def test_log_records_that_cannot_be_delivered_while_stopping_print_no_traceback(
     finally:
         stop.reset()
         log.handlers.clear()
+
+
+def test_a_task_run_stopped_by_a_signal_is_logged_in_one_line(caplog):
+    """A Stopped raised in a task (a signal arrived before its first frame) is logged by Prefect's
+    task engine with ``exc_info``: the record keeps its one line and drops the traceback. Any other
+    exception keeps its traceback."""
+    import logging
+    import sys
+
+    from apfd import stop
+
+    log = logging.getLogger("prefect.task_runs")
+    for exc in (stop.stopped(), ValueError("a real bug")):
+        try:
+            raise exc
+        except Exception:
+            with caplog.at_level(logging.ERROR, logger="prefect.task_runs"):
+                log.error("Task run failed with exception: %r", exc, exc_info=True)
+            assert sys.exc_info()[1] is exc
+    stopped_rec, bug_rec = caplog.records[-2:]
+    assert stopped_rec.exc_info is None and "Stopped('stopped by a signal" in stopped_rec.getMessage()
+    assert bug_rec.exc_info is not None and bug_rec.exc_info[1].args == ("a real bug",)

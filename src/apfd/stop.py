@@ -37,6 +37,21 @@ class Stopped(ApfdError):
     exit_code = 143
 
 
+class _StopsInOneLine(logging.Filter):
+    """A task run that ends in :class:`Stopped` is logged by Prefect's task engine with its traceback;
+    the record keeps its one line (``Task run failed with exception: Stopped('stopped by SIGTERM…')``)
+    and loses the traceback, which says nothing about a stop the user asked for."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.exc_info and isinstance(record.exc_info[1], Stopped):
+            record.exc_info, record.exc_text = None, None
+        return True
+
+
+#: the logger of Prefect's task runs (its engine logs a task's exception there)
+logging.getLogger("prefect.task_runs").addFilter(_StopsInOneLine())
+
+
 def requested() -> bool:
     return _STOP.is_set()
 
