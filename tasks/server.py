@@ -128,6 +128,23 @@ def guard_temporary_server() -> None:
     _patched = True
 
 
+def deliver_queued_to_server(timeout_s: float = 5.0) -> None:
+    """Send the log records and events Prefect has queued, and wait up to ``timeout_s`` for them,
+    while the temporary server still takes them. Call before :func:`stop_temporary_servers` on a
+    stop: a client that has reached the server retries a refused connection with back-off
+    (``PREFECT_CLIENT_MAX_RETRIES``, about a minute), and the process waits for it at exit. What is
+    logged afterwards goes through new clients that never reached the server, which give up at once."""
+    import sys
+
+    if "prefect.server.api.server" not in sys.modules:
+        return  # no temporary server: a running one outlives us and takes the records at exit
+    from prefect.events.worker import EventsWorker
+    from prefect.logging.handlers import APILogWorker
+
+    for service in (APILogWorker, EventsWorker):
+        service.drain_all(timeout=timeout_s)
+
+
 def stop_temporary_servers(grace_s: float = 2.0) -> None:
     """Stop the temporary servers this process started, now (a stopped build, a hard exit): SIGTERM,
     then SIGKILL after ``grace_s`` (Prefect's own stop at exit waits up to 5 s)."""

@@ -264,6 +264,48 @@ def test_a_signal_stops_a_running_build_within_seconds(long_catalog, tmp_path, s
     assert not any(_alive(s["server"]) for s in servers), "the temporary server outlived the build"
 
 
+LOGS_THEN_STOPS = textwrap.dedent("""
+    import sys, time
+    from apfd.tasks.server import deliver_queued_to_server, guard_temporary_server, stop_temporary_servers
+    guard_temporary_server()
+    from prefect import flow, get_run_logger
+
+    @flow(name="logs-then-stops")
+    def logs():
+        get_run_logger().info("first record")
+        time.sleep(3)  # its batch is delivered: the log client has reached the server
+        get_run_logger().info("a record still queued when the server stops")
+
+    logs()
+    deliver_queued_to_server()  # what a stopped build does before it stops the server
+    stop_temporary_servers()
+    print("STOPPED", flush=True)
+""")
+
+
+def test_a_stopped_server_does_not_hold_the_exit_on_queued_log_records(tmp_path):
+    """A stopped build stops its temporary server itself, then exits. Log records still queued went
+    to a server that is gone, through a client that had reached it, which retries with back-off: the
+    exit waited ~70 s (seen in CI as a SIGTERM'd build that did not end). Delivered first, it does not."""
+    proc = subprocess.Popen([sys.executable, "-c", LOGS_THEN_STOPS], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=_env(tmp_path), cwd=tmp_path,
+                            start_new_session=True)
+    try:
+        out = []
+        for line in proc.stdout:
+            out.append(line)
+            if line.strip() == "STOPPED":
+                break
+        t0 = time.monotonic()
+        rc = proc.wait(timeout=30)
+        took = time.monotonic() - t0
+    finally:
+        _kill_group(proc)
+    print(f"\nexit after the server stopped: {took:.2f} s")
+    assert rc == 0 and out and out[-1].strip() == "STOPPED", "".join(out)[-3000:]
+    assert took < 10, took
+
+
 def test_a_sigkilled_build_leaves_no_server_running(long_catalog, tmp_path):
     """SIGKILL to the build alone (not its group): the kernel ends its temporary server with it
     (PR_SET_PDEATHSIG), and a record left behind is cleared by the next build."""

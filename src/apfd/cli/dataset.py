@@ -63,7 +63,7 @@ def _stops_cleanly():
     frame, nothing is committed, the temporary Prefect server is stopped, one line and exit 128 + signal;
     a second signal exits at once."""
     from apfd import stop
-    from apfd.tasks.server import stop_temporary_servers
+    from apfd.tasks.server import deliver_queued_to_server, stop_temporary_servers
 
     stop.reset()
     stop.at_exit(stop_temporary_servers)
@@ -71,6 +71,7 @@ def _stops_cleanly():
         with stop.on_signals():
             yield
     except stop.Stopped:
+        deliver_queued_to_server()  # else the exit waits a minute on log records sent to a stopped server
         stop_temporary_servers()
         raise
 
