@@ -83,8 +83,9 @@ TrackEvery = Annotated[Optional[int], typer.Option(
 ModelFrames = Annotated[Optional[str], typer.Option(
     "--model-frames", metavar="<motion|notes>", autocompletion=lambda: ["motion", "notes"],
     help="where the landmark model runs: motion (the default: the tracker above) or notes (a survey of the "
-         "hands, then each note's onset frame for the hand over its key: 1.2x faster on the real video, 1.5x "
-         "on the synthetic renders, 0.2-0.5 % fewer notes right on the synthetic suites; docs/speed.md)")]
+         "hands, then each note's onset frame for the hand over its key: 1.3x faster on the real video, 1.7-2.3x "
+         "on the synthetic renders, the real video's notes the same, 1-2 notes fewer right on some synthetic "
+         "cases; docs/speed.md)")]
 
 
 MODES = ("improved", "paper")
