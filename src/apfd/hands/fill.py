@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from apfd.hands.detect import Hand, HandDetector
-from apfd.hands.glimpse import Glimpses, far_shift, small_grey
+from apfd.hands.glimpse import Glimpses, small_grey
 from apfd.hands.params import TrackerParams
 from apfd.hands.result import LEFT, RIGHT, HandTrack, RawTrack
 from apfd.hands.roi import Roi, roi_from_landmarks
@@ -123,10 +123,10 @@ class Filler:
     def _shift(self, a: int, b: int, m: int, s: int, small: np.ndarray | None, guess: np.ndarray) -> np.ndarray | None:
         """How far slot ``s``'s hand in frame ``m`` lies from ``guess`` by its patch from the nearer
         end of the gap (:mod:`apfd.hands.glimpse`; None: not far, or unsure)."""
-        if self.glimpses is None or small is None:
+        if self.glimpses is None:
             return None
         patch = self.glimpses.nearest(m, s, np.array([f for f in (a, b) if (f, s) in self.glimpses.by_frame]))
-        return far_shift(patch.shift(small, guess), self.glimpses.min_px) if patch is not None else None
+        return self.glimpses.far_shift(patch, small, guess)
 
     def _without_other_slots(self, looks: _Looks, found: list[Hand | None]) -> list[Hand | None]:
         """``found`` with None where a look's hand is the one the other slot holds in that frame

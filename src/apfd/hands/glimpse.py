@@ -116,7 +116,11 @@ class Glimpses:
         f = min(near, key=lambda g: abs(int(g) - frame))
         return self.by_frame.get((int(f), slot))
 
-
-def far_shift(shift: np.ndarray | None, min_px: float) -> np.ndarray | None:
-    """``shift`` where it is larger than ``min_px`` (smaller ones leave the region where it was)."""
-    return shift if shift is not None and float(np.hypot(*shift)) > min_px else None
+    def far_shift(self, patch: Patch | None, small: np.ndarray | None, expected: np.ndarray) -> np.ndarray | None:
+        """How far (image pixels, dx dy) ``patch``'s hand lies from ``expected`` in ``small``, where
+        that is more than ``min_px``; None where it is not far, the match is unsure, or there is no
+        patch or small frame (the region stays where it was)."""
+        if patch is None or small is None:
+            return None
+        shift = patch.shift(small, expected)
+        return shift if shift is not None and float(np.hypot(*shift)) > self.min_px else None

@@ -17,7 +17,7 @@ from collections.abc import Callable, Iterable
 import numpy as np
 
 from apfd.hands.detect import HandDetector
-from apfd.hands.glimpse import far_shift, small_grey
+from apfd.hands.glimpse import small_grey
 from apfd.hands.params import TrackerParams
 from apfd.hands.result import LEFT, RIGHT, HandTrack, RawTrack
 from apfd.hands.roi import Roi, roi_from_landmarks
@@ -124,10 +124,9 @@ def _region(survey: HandTrack, frame: int, slot: int, small: np.ndarray | None, 
     hand's patch from the nearest frame the survey's model saw it in went (:mod:`apfd.hands.glimpse`)."""
     expected = survey.landmarks[frame, slot]
     roi = roi_from_landmarks(expected)
-    if survey.glimpses is None or small is None:
+    if survey.glimpses is None:
         return roi
-    patch = survey.glimpses.nearest(frame, slot, seen)
-    return roi.moved(far_shift(patch.shift(small, expected), survey.glimpses.min_px)) if patch is not None else roi
+    return roi.moved(survey.glimpses.far_shift(survey.glimpses.nearest(frame, slot, seen), small, expected))
 
 
 def _look(det: HandDetector, batch: list[tuple[int, int, np.ndarray, Roi]], survey: HandTrack, raw: RawTrack,

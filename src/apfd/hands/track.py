@@ -24,7 +24,7 @@ import numpy as np
 
 from apfd.hands.detect import Hand, HandDetector
 from apfd.hands.fill import Filler
-from apfd.hands.glimpse import Glimpses, far_shift, small_grey
+from apfd.hands.glimpse import Glimpses, small_grey
 from apfd.hands.params import TrackerParams
 from apfd.hands.result import HandTrack, RawTrack
 from apfd.hands.roi import Roi, roi_from_landmarks
@@ -124,11 +124,7 @@ def _shifts(glimpses: Glimpses | None, state: TrackState, small: np.ndarray | No
     None where it did not move far or the match is unsure)."""
     if glimpses is None or small is None:
         return None
-    out: list[np.ndarray | None] = []
-    for t in state.tracks:
-        patch = glimpses.by_track.get(t.uid)
-        out.append(far_shift(patch.shift(small, t.hand.landmarks), glimpses.min_px) if patch is not None else None)
-    return out
+    return [glimpses.far_shift(glimpses.by_track.get(t.uid), small, t.hand.landmarks) for t in state.tracks]
 
 
 def _next_gap(gap: int, still: bool, params: TrackerParams) -> int:
