@@ -20,9 +20,10 @@ from dataclasses import replace
 from pathlib import Path
 
 import polars as pl
-import pyarrow.parquet as pq
 
 from apfd.assignment.evaluate import evaluate, load_fingering
+from apfd.contract import read_notes, write_notes
+from apfd.errors import ApfdError
 from apfd.hands.params import with_settings
 from apfd.pipeline.params import PipelineParams, VideoInputs
 from apfd.pipeline.run import call_stage, run_pipeline
@@ -77,10 +78,16 @@ def main() -> None:
         tracker = with_settings(base.tracker, args.set)
     except ValueError as e:
         sys.exit(f"tracker_variant: {e}")
+    for path in (args.truth, args.against):
+        if path is not None and not path.is_file():
+            sys.exit(f"tracker_variant: not found: {path}")
     t0, c0 = time.perf_counter(), time.process_time()
     rows: list[dict] = []
-    result = run_pipeline(VideoInputs.of(args.video, args.midi, offset=args.offset), replace(base, tracker=tracker),
-                          run_stage=timed(rows))
+    try:
+        result = run_pipeline(VideoInputs.of(args.video, args.midi, offset=args.offset),
+                              replace(base, tracker=tracker), run_stage=timed(rows))
+    except ApfdError as e:  # a missing or unreadable input: one line
+        sys.exit(f"tracker_variant: {e}")
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     hands, table = result.meta.hands, result.table
     report = {"settings": args.set, "model_frames": args.model_frames, "wall_s": round(wall, 2),
@@ -97,13 +104,12 @@ def main() -> None:
         pred = pl.from_arrow(table).select("pitch", "onset_s", "hand", "finger", "confidence")
         report["accuracy"] = round(evaluate(pred, truth)["accuracy"], 4)
     if args.against is not None:
-        other = pl.read_parquet(args.against).select("note_index", "hand", "finger")
+        other = pl.from_arrow(read_notes(args.against)).select("note_index", "hand", "finger")
         joined = pl.from_arrow(table).select("note_index", "hand", "finger").join(other, on="note_index", suffix="_b")
         differ = joined.filter((pl.col("hand") != pl.col("hand_b")) | (pl.col("finger") != pl.col("finger_b")))
         report["differ_from_against"] = differ["note_index"].to_list()
     if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        pq.write_table(table, args.out / "notes.parquet")
+        write_notes(table, args.out / "notes.parquet")
     print(json.dumps(report, indent=1))
 
 

@@ -2,6 +2,7 @@
 
 import pytest
 
+from apfd.contract import read_notes
 from apfd.hands.params import TrackerParams, with_settings
 
 
@@ -42,11 +43,12 @@ def _variant(sample_dir, *args):
     return proc, (json.loads(proc.stdout) if proc.returncode == 0 else None)
 
 
-def test_the_variant_script_runs_the_setting_it_is_given(sample_dir):
+def test_the_variant_script_runs_the_setting_it_is_given(sample_dir, tmp_path):
     """scripts/tracker_variant.py: the survey without looks between its anchors runs fewer survey
-    crops than the default survey on the same video; a bad setting ends in one line."""
-    _, default = _variant(sample_dir)
-    _, variant = _variant(sample_dir, "--set", "survey_motion=99")
+    crops than the default survey on the same video, and lists the notes unlike the default's
+    (written through the notes contract); a bad setting or a missing input ends in one line."""
+    _, default = _variant(sample_dir, "--out", str(tmp_path / "default"))
+    _, variant = _variant(sample_dir, "--set", "survey_motion=99", "--against", str(tmp_path / "default" / "notes.parquet"))
     assert variant["settings"] == ["survey_motion=99"] and default["settings"] == []
     assert variant["survey_crops"] < default["survey_crops"]
     for report in (default, variant):
@@ -55,3 +57,11 @@ def test_the_variant_script_runs_the_setting_it_is_given(sample_dir):
         assert [row["stage"] for row in report["stages"]][:3] == ["read-inputs", "keyboard", "hands-survey"]
     proc, _ = _variant(sample_dir, "--set", "survey_every=often")
     assert proc.returncode != 0 and proc.stderr.strip() == "tracker_variant: survey_every wants int, not 'often'"
+    n_notes = read_notes(tmp_path / "default" / "notes.parquet").num_rows
+    assert all(0 <= i < n_notes for i in variant["differ_from_against"])
+    proc, _ = _variant(sample_dir, "--against", str(tmp_path / "nowhere.parquet"))
+    assert proc.returncode != 0 and proc.stderr.strip() == f"tracker_variant: not found: {tmp_path / 'nowhere.parquet'}"
+    (tmp_path / "truth.parquet").write_bytes((sample_dir / "truth.parquet").read_bytes())
+    proc, _ = _variant(tmp_path, "--out", str(tmp_path / "none"))  # no video.mp4 there
+    assert proc.returncode != 0 and proc.stderr.strip() == f"tracker_variant: video not found: {tmp_path / 'video.mp4'}"
+    assert not (tmp_path / "none").exists()
