@@ -510,7 +510,10 @@ CASES: list[Case] = [
     Case("frames over 4K (4160x2160)", G(_over_uhd_video), "error", "over the limit of 8294400 pixels"),
     Case("scene without a keyboard", G(_no_keyboard), "error", "no keyboard found", build=True),
     Case("keyboard without hands", lambda d: (_kb_video(d), good_midi(d / "ok.mid")), "processed",
-         statuses=frozenset({"no_hand", "outside_video"}), must=frozenset({"no_hand"}), n_notes=4, offset=None),
+         statuses=frozenset({"no_hand", "outside_video"}), must=frozenset({"no_hand"}), n_notes=4),
+    # no hand to tell the offset or whether the MIDI belongs to the video (issue 31)
+    Case("keyboard without hands, offset searched", lambda d: (_kb_video(d), good_midi(d / "ok.mid")), "error",
+         "the MIDI does not match the video", offset=None),
     Case("paths with spaces and non-ASCII", _odd_path, "processed", statuses=frozenset({"no_hand"}), n_notes=4,
          cli=True),
     # --- MIDI

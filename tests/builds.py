@@ -10,14 +10,17 @@ import polars as pl
 
 def small_catalog(root: Path, samples, entry_extra: str = "") -> Path:
     """Render ``samples`` (id, seed, seconds) at 640x360 under ``root`` and write a catalog of
-    them (``entry_extra``, e.g. ``", licence: CC0"``, is added to every entry)."""
+    them with their offsets (``entry_extra``, e.g. ``", licence: CC0"``, is added to every entry)."""
     from apfd.synth.render import RenderOptions
     from apfd.synth.sample import render_sample
 
     lines = ["videos:"]
     for vid, seed, seconds in samples:
-        render_sample(root / vid, seed=seed, seconds=seconds, options=RenderOptions(width=640, height=360))
-        lines.append(f"  - {{video_id: {vid}, video: {vid}/video.mp4, midi: {vid}/midi.mid{entry_extra}}}")
+        meta = render_sample(root / vid, seed=seed, seconds=seconds, options=RenderOptions(width=640, height=360))
+        # a few seconds hold too few notes to tell a recorded MIDI from chance: the offset is given
+        offset = meta["midi_to_video_offset_s"]
+        lines.append(f"  - {{video_id: {vid}, video: {vid}/video.mp4, midi: {vid}/midi.mid, offset: {offset}"
+                     f"{entry_extra}}}")
     catalog = root / "catalog.yaml"
     catalog.write_text("\n".join(lines) + "\n")
     return catalog

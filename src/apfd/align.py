@@ -55,6 +55,20 @@ class Alignment:
             return False
         return self.peak_margin >= MIN_RELIABLE_MARGIN and not self.at_edge
 
+    @property
+    def ambiguous(self) -> bool:
+        """Another offset fits about as well, or the best is at the edge of the range (the number of
+        notes, which ``reliable`` also asks for, is the pairing test's to judge)."""
+        return self.at_edge or (self.peak_margin is not None and self.peak_margin < MIN_RELIABLE_MARGIN)
+
+    def ambiguity(self) -> str:
+        """Why the offset is ambiguous, in one phrase."""
+        if self.at_edge:
+            return f"the best offset {self.offset:+.3f} s is at the edge of the searched range"
+        margin = "none" if self.peak_margin is None else f"{self.peak_margin:.3f}"
+        return (f"no offset stands out (the best, {self.offset:+.3f} s, beats the best more than 0.5 s away "
+                f"by {margin} per note; {MIN_RELIABLE_MARGIN} needed)")
+
     def to_json(self) -> dict:
         return {
             "method": self.method,

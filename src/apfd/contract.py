@@ -23,8 +23,12 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 FINGERS = ("L1", "L2", "L3", "L4", "L5", "R1", "R2", "R3", "R4", "R5")
 N_FINGERS = len(FINGERS)
 
-#: Note statuses: 'ok' means the distribution is measured from a seen hand.
-STATUSES = ("ok", "no_hand", "outside_keyboard", "outside_video", "human")
+#: Note statuses: 'ok' means the distribution is measured from a seen hand; 'unaligned' the same,
+#: at an offset whose MIDI failed the pairing test (``--allow-unreliable-alignment``); 'human' a
+#: reviewer's correction.
+STATUSES = ("ok", "no_hand", "outside_keyboard", "outside_video", "human", "unaligned")
+#: the statuses whose rows carry a distribution
+MEASURED = ("ok", "unaligned", "human")
 
 NOTES_SCHEMA = pa.schema(
     [

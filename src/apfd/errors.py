@@ -25,3 +25,7 @@ class ModelError(ApfdError):
 
 class ConfigError(ApfdError):
     """An ``APFD_*`` setting has a bad value."""
+
+
+class UnpairedMidiError(ApfdError):
+    """The MIDI does not match the video (``apfd.pairing``) or its offset is ambiguous."""

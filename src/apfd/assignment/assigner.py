@@ -24,7 +24,7 @@ from typing import Literal
 import numpy as np
 import pyarrow as pa
 
-from apfd.contract import N_FINGERS, NOTES_SCHEMA
+from apfd.contract import MEASURED, N_FINGERS, NOTES_SCHEMA
 from apfd.errors import InputError
 from apfd.hands.topology import DIPS as DIP_INDEX
 from apfd.hands.topology import TIPS as TIP_INDEX
@@ -406,11 +406,11 @@ def piece_confidence(confidence: np.ndarray) -> tuple[float, float]:
     return float(np.exp(logs.sum())), float(logs.mean())
 
 
-def notes_table(video_id: str, notes: Notes, offset: float, probs: np.ndarray,
+def notes_table(video_id: str, notes: Notes, offset: float | np.ndarray, probs: np.ndarray,
                 n_frames: np.ndarray, status: np.ndarray) -> pa.Table:
     """Build the contract's notes table from the per-note distributions."""
     n = len(notes)
-    ok = status == "ok"
+    ok = np.isin(status, MEASURED)
     best = np.where(ok, np.nanargmax(np.where(ok[:, None], probs, 0.0), axis=1), 0)
     conf = np.where(ok, probs[np.arange(n), best] if n else np.zeros(0), np.nan)
     hand = np.where(best < 5, "L", "R")

@@ -46,8 +46,12 @@ def extract(video: Annotated[Path, typer.Argument(help="performance video (top-d
             allow_unreliable_keyboard: Annotated[bool, typer.Option(
                 "--allow-unreliable-keyboard", help="go on when the keyboard fit fails verification "
                                                     "(video.json's keyboard.fit says so)")] = False,
+            allow_unreliable_alignment: Annotated[bool, typer.Option(
+                "--allow-unreliable-alignment", help="go on when the MIDI fails the pairing test or no offset "
+                                                     "stands out (every measured note's status is 'unaligned')")] = False,
             ) -> None:
-    """Assign a finger distribution to every note of one video."""
+    """Assign a finger distribution to every note of one video. A MIDI that does not match the video
+    (another piece or take, another video's MIDI) is refused."""
     from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeRemainingColumn
 
     from apfd.pipeline.params import PipelineParams, VideoInputs
@@ -55,7 +59,8 @@ def extract(video: Annotated[Path, typer.Argument(help="performance video (top-d
 
     inputs = VideoInputs.of(video, midi, video_id=video_id, audio=audio, offset=offset)
     params = PipelineParams.of(mode, frame_step, track_every, model_frames,
-                               allow_unreliable_keyboard=allow_unreliable_keyboard)
+                               allow_unreliable_keyboard=allow_unreliable_keyboard,
+                               allow_unreliable_alignment=allow_unreliable_alignment)
     columns = (TextColumn("{task.description}"), BarColumn(), TaskProgressColumn(), TimeRemainingColumn())
     with Progress(*columns, console=err, transient=True) as bar:
         tasks: dict[str, int] = {}

@@ -71,6 +71,8 @@ class PipelineParams:
     keyboard_frames: int = KEYBOARD_FRAMES
     seed: int = 0
     allow_unreliable_keyboard: bool = False  # go on with a keyboard fit that fails verification (marked)
+    #: go on when the MIDI fails the pairing test or the offset is ambiguous (every note ``unaligned``)
+    allow_unreliable_alignment: bool = False
 
     def __post_init__(self) -> None:
         if not 1 <= int(self.frame_step) <= MAX_STEP:

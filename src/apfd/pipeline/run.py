@@ -95,7 +95,7 @@ def describe_video(values: dict[str, Any], params: PipelineParams, models: dict[
         height=info.height,
         midi_to_video_offset_s=round(al.offset, 4),
         alignment_method=al.method,
-        alignment=al.to_json(),
+        alignment={**al.to_json(), "pairing": values["pairing"].to_json()},
         keyboard=values["keyboard"].to_json(),
         n_notes=len(values["notes"]),
         piece_confidence=result.piece_confidence,

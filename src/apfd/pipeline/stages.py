@@ -19,12 +19,14 @@ import numpy as np
 import pyarrow as pa
 
 from apfd import align as alignment
+from apfd import pairing
 from apfd.assignment.assigner import AssignParams, FingerAssigner, notes_table, piece_confidence
 from apfd.contract import validate_notes
-from apfd.errors import InputError
+from apfd.errors import InputError, UnpairedMidiError
 from apfd.hands.params import TrackerParams
 from apfd.keyboard.geometry import KeyboardGeometry
 from apfd.midi import Notes, read_midi
+from apfd.pairing import Pairing
 from apfd.hands.result import HandTrack
 from apfd.sparse_decode import iter_needed_frames
 from apfd.video import VideoInfo, check_file, iter_lazy_frames, prefetch, probe
@@ -219,11 +221,35 @@ def find_offset(info: VideoInfo, notes: Notes, assigner: FingerAssigner, offset:
     return result
 
 
+def check_alignment(notes: Notes, assigner: FingerAssigner, alignment: alignment.Alignment,
+                    allow_unreliable_alignment: bool = False) -> Pairing:
+    """The pairing test (``apfd.pairing``) at the found offset: a MIDI that fails it, or an offset
+    the search could not single out, raises ``UnpairedMidiError`` unless ``allow_unreliable_alignment``
+    (then ``assign_fingers`` marks every note ``unaligned``). A found offset needs the test's evidence;
+    a given one with too few notes to test is taken as given."""
+    result = pairing.check_pairing(assigner, notes, alignment.offset)
+    problems = [result.describe()] if result.verdict == "unpaired" else []
+    if alignment.method != "given" and (result.verdict == "untested" or alignment.ambiguous):
+        problems.append(result.describe() if result.verdict == "untested" else alignment.ambiguity())
+    if problems and not allow_unreliable_alignment:
+        raise UnpairedMidiError("the MIDI does not match the video: " + "; ".join(problems)
+                                + " (--allow-unreliable-alignment goes on and marks every note)")
+    result.accepted = not problems
+    return result
+
+
 def assign_fingers(video_id: str, notes: Notes, assigner: FingerAssigner,
-                   alignment: alignment.Alignment) -> Assignment:
-    """Every note's distribution over the ten fingers at the found offset, as the contract's table."""
-    probs, n_frames, status = assigner.distributions(notes, alignment.offset)
-    table = validate_notes(notes_table(video_id, notes, alignment.offset, probs, n_frames, status))
+                   alignment: alignment.Alignment, pairing: Pairing | None = None) -> Assignment:
+    """Every note's distribution over the ten fingers at the found offset (on the fitted clock line
+    where the drift is worth a frame), as the contract's table; with the pairing test's result, a
+    note's confidence is capped by its alignment support, and with an alignment that failed the
+    test every measured note is ``unaligned``."""
+    drifts = pairing is not None and pairing.drift_matters(assigner.fps)
+    offsets = pairing.offsets(notes) if drifts else alignment.offset
+    probs, n_frames, status = assigner.distributions(notes, offsets)
+    if pairing is not None:
+        probs, status = pairing.apply(probs, status)
+    table = validate_notes(notes_table(video_id, notes, offsets, probs, n_frames, status))
     conf = np.array([np.nan if c is None else c for c in table.column("confidence").to_pylist()], dtype=np.float64)
     pc, mlc = piece_confidence(conf)
     calibration = assigner.calibration.to_json() if assigner.calibration is not None else None
@@ -249,6 +275,8 @@ STAGES: tuple[Stage, ...] = (
           cached=False),
     Stage("refine-offset", refine_offset, reads=("notes", "assigner", "survey_alignment", "track"),
           adds=("alignment",), cached=False),
-    Stage("assign-fingers", assign_fingers, reads=("video_id", "notes", "assigner", "alignment"),
+    Stage("pairing", check_alignment, reads=("notes", "assigner", "alignment", "allow_unreliable_alignment"),
+          adds=("pairing",), cached=False),
+    Stage("assign-fingers", assign_fingers, reads=("video_id", "notes", "assigner", "alignment", "pairing"),
           adds=("assignment",)),
 )

@@ -1,0 +1,297 @@
+"""Does this MIDI belong to this video? The pairing test run on every alignment (issue 31).
+
+An offset search always finds *a* best offset, and a wrong MIDI's best offset can look as sure as a
+right one's (another take of the same piece puts the hands over the right keys most of the time).
+Two questions settle it, both asked of the fingertips at the found offset:
+
+- **Does the timing matter?** The share of notes with a fingertip on their key at their onset
+  (``hit_share``) against a null model: the same MIDI with its pitches shuffled among the notes of
+  each few seconds, which keeps the register the hands are in and destroys which key sounds when.
+  A recorded MIDI lands far above its null; a wrong piece, a transposed MIDI or another video's
+  MIDI lands on it.
+- **Does one clock explain every part?** The notes are cut into windows of a few seconds. A
+  straight line offset(t) = a + b t, with ``|b|`` up to ``MAX_DRIFT`` (clocks running at slightly
+  different rates), is fitted to all of them; each window's ``deficit`` is how much better its
+  fingertips fit at its own best lag (within +-``WINDOW_RADIUS_S``) than near the line. A recorded
+  MIDI leaves every window on the line; another take (rubato, another tempo, a passage repeated
+  or skipped) leaves windows off it.
+
+The verdict is ``paired``, ``unpaired`` (with the evidence as reasons) or ``untested`` (too few
+notes inside the video with a hand seen to tell a recorded MIDI from chance). Each note also gets a ``support`` (its window's share of belief
+that the line is right there), which caps its confidence.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from apfd.assignment.assigner import LOG_FLOOR, FingerAssigner, KeyTargets, key_targets
+from apfd.midi import Notes
+
+HIT_TOLERANCE = 0.6  # a fingertip within this many key widths of the key's centre is on it
+DEPTH_SLACK = 0.15  # key lengths outside the key's depth range still counted (landmark error)
+NULL_WINDOW_S = 4.0  # pitches are shuffled among the notes of each such span
+NULL_DRAWS = 16
+MIN_TESTED_NOTES = 4  # fewer notes inside the video with a hand seen: the pairing is untested
+MIN_EXCESS = 0.5  # hit share must close this share of the gap between the null and 1
+MAX_CHANCE = 1e-3  # ... and be this unlikely by chance at the null's rate (binomial tail)
+MAX_DRIFT = 0.003  # largest clock-rate difference fitted (0.3 %); a tempo change is not a clock
+WINDOW_S = 4.0
+WINDOW_MIN_NOTES = 6
+WINDOW_RADIUS_S = 0.5  # lags searched per window
+LINE_TOLERANCE_FRAMES = 1  # a window within this of the line is on it (the landmarks' own jitter)
+MAX_MEAN_DEFICIT = 0.015  # mean over windows of the deficit (log-likelihood per note)
+MAX_WINDOW_DEFICIT = 0.25  # one window this far off the line: a passage on another clock
+PRIOR_ON_LINE = 0.99  # belief that a window follows the line before its evidence
+
+
+@dataclass
+class Pairing:
+    """The pairing test's evidence and verdict; ``to_json`` is ``video.json``'s ``pairing``."""
+
+    verdict: str  # 'paired' | 'unpaired' | 'untested'
+    reasons: list[str]
+    notes_tested: int
+    hit_share: float | None = None
+    null_hit_share: float | None = None
+    null_sd: float | None = None
+    drift_s_per_s: float = 0.0  # the line's slope: video seconds gained per MIDI second
+    drift_ref_s: float = 0.0  # MIDI time at which the line's offset is ``line_offset_s``
+    line_offset_s: float = 0.0
+    mean_deficit: float | None = None
+    max_deficit: float | None = None
+    windows: list[list[float]] = field(default_factory=list)  # [MIDI time, best lag s, deficit]
+    #: what of each the other covers: notes whose onset falls outside the video, and the span of the
+    #: video (seconds, video time) from the first to the last note inside it
+    notes_outside_video: int = 0
+    video_span_s: list[float] | None = None
+    span_s: float = 0.0  # MIDI seconds from the first note inside the video to the last
+    #: [n] each note's support in [0, 1]: 1 where its window sits on the line (not saved)
+    support: np.ndarray | None = field(default=None, repr=False)
+    #: the pipeline went on with it: paired, or untested at a given offset (False: allowed anyway)
+    accepted: bool = True
+
+    @property
+    def paired(self) -> bool:
+        return self.verdict == "paired"
+
+    @property
+    def excess(self) -> float | None:
+        """How far the hit share closes the gap from the null to every note hit (1: all of it)."""
+        if self.hit_share is None or self.null_hit_share is None or self.null_hit_share >= 1.0:
+            return None
+        return (self.hit_share - self.null_hit_share) / (1.0 - self.null_hit_share)
+
+    def offsets(self, notes: Notes) -> np.ndarray:
+        """[n] each note's MIDI-to-video offset on the fitted line."""
+        return self.line_offset_s + self.drift_s_per_s * (notes.onset - self.drift_ref_s)
+
+    @property
+    def chance(self) -> float:
+        """The probability of this many hits or more if the timing said nothing (binomial tail at the
+        null's rate, which is at least 1 %)."""
+        from scipy.stats import binom
+
+        if self.hit_share is None or self.null_hit_share is None:
+            return 1.0
+        hits = int(round(self.hit_share * self.notes_tested))
+        return float(binom.sf(hits - 1, self.notes_tested, max(0.01, min(self.null_hit_share, 0.999))))
+
+    def drift_matters(self, fps: float) -> bool:
+        """The fitted clock line moves the notes at the MIDI's ends by a frame or more."""
+        return self.accepted and abs(self.drift_s_per_s) * self.span_s >= 1.0 / fps
+
+    def apply(self, probs: np.ndarray, status: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distributions with each note's confidence capped by its support (mixed toward uniform:
+        with probability 1 - support the note was not where the line put it) and, for an alignment
+        that failed its test, every measured note's status ``unaligned``."""
+        out = probs.copy()
+        if self.support is not None:
+            s = self.support[:, None]
+            out = np.where(s < 1.0, s * probs + (1.0 - s) / probs.shape[1], probs)
+        if not self.accepted:
+            status = np.where(status == "ok", "unaligned", status)
+        return out, status
+
+    def describe(self) -> str:
+        """The evidence in one line, for the error message."""
+        return "; ".join(self.reasons) if self.reasons else self.verdict
+
+    def fingerprint_parts(self) -> tuple:
+        return (self.verdict, self.accepted, self.drift_s_per_s, self.drift_ref_s, self.line_offset_s, self.span_s,
+                self.support)
+
+    def to_json(self) -> dict:
+        r = lambda v, k=4: None if v is None else round(float(v), k)  # noqa: E731
+        return {
+            "verdict": self.verdict,
+            "accepted": self.accepted,
+            "reasons": self.reasons,
+            "notes_tested": self.notes_tested,
+            "hit_share": r(self.hit_share),
+            "null_hit_share": r(self.null_hit_share),
+            "null_sd": r(self.null_sd),
+            "excess": r(self.excess),
+            "chance": None if self.hit_share is None else float(f"{self.chance:.3g}"),
+            "drift_s_per_s": r(self.drift_s_per_s, 6),
+            "drift_ref_s": r(self.drift_ref_s),
+            "line_offset_s": r(self.line_offset_s),
+            "drift_s": r(self.drift_s_per_s * self.span_s),
+            "mean_deficit": r(self.mean_deficit),
+            "max_deficit": r(self.max_deficit),
+            "windows": [[r(t, 3), r(lag), r(d)] for t, lag, d in self.windows],
+            "notes_outside_video": self.notes_outside_video,
+            "video_span_s": self.video_span_s,
+        }
+
+
+def note_hits(assigner: FingerAssigner, targets: KeyTargets, onset_video_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """([n] a fingertip on the key at the onset frame or a neighbour, [n] the onset is inside the
+    video and the key on the keyboard)."""
+    centre = np.rint(onset_video_s * assigner.fps).astype(np.int64)
+    frames = centre[:, None] + np.array([-1, 0, 1])[None, :]
+    valid = (frames >= 0) & (frames < assigner.n_frames)
+    fr = np.clip(frames, 0, max(assigner.n_frames - 1, 0))
+    with np.errstate(invalid="ignore"):
+        dx = np.abs(assigner.tip_x[fr] - targets.centre[:, None, None]) / targets.sigma[:, None, None]
+        y = assigner.tip_y[fr]
+        in_depth = (y >= targets.y_lo[:, None, None] - DEPTH_SLACK) & (y <= targets.y_hi[:, None, None] + DEPTH_SLACK)
+    near = np.where(np.isfinite(dx) & in_depth, dx, np.inf).min(axis=2) <= HIT_TOLERANCE
+    inside = valid[:, 1] & targets.on_keyboard
+    return (near & valid).any(axis=1) & inside, inside
+
+
+def hand_seen(assigner: FingerAssigner, onset_video_s: np.ndarray) -> np.ndarray:
+    """[n] some fingertip is seen at the onset frame (without one a note says nothing either way)."""
+    frame = np.rint(onset_video_s * assigner.fps).astype(np.int64)
+    inside = (frame >= 0) & (frame < assigner.n_frames)
+    seen = np.isfinite(assigner.tip_x[np.clip(frame, 0, max(assigner.n_frames - 1, 0))]).any(axis=1)
+    return inside & seen
+
+
+def note_scores(assigner: FingerAssigner, targets: KeyTargets, onset_video_s: np.ndarray) -> np.ndarray:
+    """[n] how well the nearest fingertip sits on each note's key (``FingerAssigner.fit``'s per-note
+    score: floored log Gaussian over the onset frame and its neighbours)."""
+    centre = np.rint(onset_video_s * assigner.fps).astype(np.int64)
+    frames = centre[:, None] + np.array([-1, 0, 1])[None, :]
+    valid = (frames >= 0) & (frames < assigner.n_frames)
+    ll = assigner.log_likelihood(targets, np.clip(frames, 0, max(assigner.n_frames - 1, 0)))
+    nearest = np.where(valid, np.maximum(ll.max(axis=2), LOG_FLOOR), LOG_FLOOR)
+    return nearest @ np.array([0.25, 0.5, 0.25])
+
+
+def shuffled_within(notes: Notes, rng: np.random.Generator, window_s: float = NULL_WINDOW_S) -> Notes:
+    """The null model: each span's pitches permuted among its notes (timing kept, which key when lost)."""
+    pitch = notes.pitch.copy()
+    block = np.floor((notes.onset - notes.onset[0]) / window_s).astype(np.int64)
+    order = np.argsort(block, kind="stable")
+    bounds = np.flatnonzero(np.diff(block[order])) + 1
+    for idx in np.split(order, bounds):
+        pitch[idx] = pitch[rng.permutation(idx)]
+    return Notes(notes.onset, notes.offset, pitch, notes.velocity)
+
+
+def check_pairing(assigner: FingerAssigner, notes: Notes, offset: float, seed: int = 0) -> Pairing:
+    """The pairing test of ``notes`` at ``offset`` against ``assigner``'s fingertips (module doc)."""
+    from apfd import stop
+
+    targets = key_targets(notes.pitch, assigner.keyboard, assigner.params)
+    hits, inside = note_hits(assigner, targets, notes.onset + offset)
+    coverage = _coverage(assigner, notes, offset)
+    inside &= hand_seen(assigner, notes.onset + offset)
+    n_inside = int(inside.sum())
+    if n_inside < MIN_TESTED_NOTES:
+        return Pairing("untested", [f"only {n_inside} notes inside the video with a hand seen "
+                                    f"(the test needs {MIN_TESTED_NOTES})"], n_inside, support=np.ones(len(notes)),
+                       **coverage)
+    hit_share = float(hits[inside].mean())
+    rng = np.random.default_rng(seed)
+    null = []
+    for _ in range(NULL_DRAWS):
+        stop.check()
+        shuffled = shuffled_within(notes, rng)
+        h, _ = note_hits(assigner, key_targets(shuffled.pitch, assigner.keyboard, assigner.params),
+                           notes.onset + offset)
+        null.append(float(h[inside].mean()))
+    null_share, null_sd = float(np.mean(null)), float(np.std(null))
+    slope, ref, line_offset, windows, support = _clock(assigner, notes, targets, offset, inside)
+    deficits = np.array([w[2] for w in windows])
+    pairing = Pairing("paired", [], n_inside, hit_share, null_share, null_sd, slope, ref, line_offset,
+                      float(deficits.mean()) if len(deficits) else None,
+                      float(deficits.max()) if len(deficits) else None, windows, support=support, **coverage)
+    pairing.reasons = _reasons(pairing)
+    if pairing.reasons:
+        pairing.verdict = "unpaired"
+        pairing.support = np.minimum(support, max(0.0, pairing.excess or 0.0))
+    elif pairing.chance > MAX_CHANCE:  # nothing against it, too few notes for it
+        pairing.verdict = "untested"
+        pairing.reasons = [f"too few notes to tell: {pairing.notes_tested} notes, "
+                           f"{100 * hit_share:.0f} % with a fingertip on their key, which chance gives "
+                           f"{100 * pairing.chance:.1f} % of the time (give the offset if it is known)"]
+    return pairing
+
+
+def _coverage(assigner: FingerAssigner, notes: Notes, offset: float) -> dict:
+    """``notes_outside_video`` and ``video_span_s`` at ``offset``."""
+    frame = np.rint((notes.onset + offset) * assigner.fps)
+    inside = (frame >= 0) & (frame < assigner.n_frames)
+    t = notes.onset[inside] + offset
+    span = [round(float(t.min()), 3), round(float(t.max()), 3)] if inside.any() else None
+    return {"notes_outside_video": int((~inside).sum()), "video_span_s": span,
+            "span_s": float(np.ptp(notes.onset[inside])) if inside.any() else 0.0}
+
+
+def _reasons(p: Pairing) -> list[str]:
+    """What speaks against the pairing, one phrase each (empty: paired)."""
+    reasons = []
+    excess = p.excess
+    if excess is None or excess < MIN_EXCESS:
+        reasons.append(f"{100 * p.hit_share:.0f} % of the notes have a fingertip on their key, "
+                       f"{100 * p.null_hit_share:.0f} % with the pitches shuffled (the timing says little)")
+    if p.mean_deficit is not None and p.mean_deficit > MAX_MEAN_DEFICIT:
+        reasons.append(f"no single clock fits its timing (parts fit better {p.mean_deficit:.3f} per note "
+                       f"off the line, limit {MAX_MEAN_DEFICIT})")
+    elif p.max_deficit is not None and p.max_deficit > MAX_WINDOW_DEFICIT:
+        t, lag, _ = max(p.windows, key=lambda w: w[2])
+        reasons.append(f"the passage near {t:.0f} s fits {lag:+.2f} s off the others' clock")
+    return reasons
+
+
+def _clock(assigner: FingerAssigner, notes: Notes, targets: KeyTargets, offset: float,
+           inside: np.ndarray) -> tuple[float, float, float, list[list[float]], np.ndarray]:
+    """The line through the notes (slope within +-``MAX_DRIFT``, the smallest of the best; its
+    offset at the notes' median time within what such a slope moves from ``offset``, which may be
+    set at one end), each window's best lag and deficit against it, and each note's support."""
+    step = 1.0 / assigner.fps
+    ref = float(np.median(notes.onset[inside]))
+    rel = notes.onset - ref
+    slopes = np.linspace(-MAX_DRIFT, MAX_DRIFT, 25)
+    reach = int(np.ceil(MAX_DRIFT * float(np.ptp(notes.onset[inside])) / step)) + LINE_TOLERANCE_FRAMES
+    shifts = np.arange(-reach, reach + 1) * step
+    totals = np.array([[float(note_scores(assigner, targets, notes.onset + offset + lag + b * rel)[inside].mean())
+                        for lag in shifts] for b in slopes])  # [slope, shift]
+    # the smallest slope and shift among the best: flat evidence does not invent a drift
+    cost = np.abs(slopes)[:, None] / MAX_DRIFT + np.abs(shifts)[None, :] / (reach * step + 1e-9) * 1e-3
+    i, j = np.unravel_index(np.argmin(np.where(totals >= totals.max() - 1e-4, cost, np.inf)), totals.shape)
+    slope, line_offset = float(slopes[i]), float(offset + shifts[j])
+    line = line_offset + slope * rel
+    lags = np.arange(-WINDOW_RADIUS_S, WINDOW_RADIUS_S + 1e-9, step)
+    scores = np.stack([note_scores(assigner, targets, notes.onset + line + lag) for lag in lags])  # [L, n]
+    on_line = np.abs(lags) <= LINE_TOLERANCE_FRAMES * step + 1e-9
+    block = np.floor((notes.onset - notes.onset[0]) / WINDOW_S).astype(np.int64)
+    windows, support = [], np.ones(len(notes))
+    for b in np.unique(block[inside]):
+        members = (block == b) & inside
+        if members.sum() < WINDOW_MIN_NOTES:
+            continue
+        per_lag = scores[:, members].mean(axis=1)
+        k = int(np.argmax(per_lag))
+        deficit = float(per_lag[k] - per_lag[on_line].max())
+        windows.append([float(np.median(notes.onset[members])), float(lags[k]), deficit])
+        # the line's posterior against the window's own lag: the deficit is a per-note log-likelihood ratio
+        if deficit > MAX_MEAN_DEFICIT:  # below it: the landmarks' own noise, no doubt from the clock
+            evidence = min(50.0, deficit * float(members.sum()))
+            support[block == b] = PRIOR_ON_LINE / (PRIOR_ON_LINE + (1 - PRIOR_ON_LINE) * np.exp(evidence))
+    return slope, ref, line_offset, windows, support
