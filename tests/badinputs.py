@@ -513,7 +513,7 @@ CASES: list[Case] = [
          statuses=frozenset({"no_hand", "outside_video"}), must=frozenset({"no_hand"}), n_notes=4),
     # no hand to tell the offset or whether the MIDI belongs to the video (issue 31)
     Case("keyboard without hands, offset searched", lambda d: (_kb_video(d), good_midi(d / "ok.mid")), "error",
-         "the MIDI does not match the video", offset=None),
+         "the MIDI does not match the video", offset=None, cli=True, build=True),
     Case("paths with spaces and non-ASCII", _odd_path, "processed", statuses=frozenset({"no_hand"}), n_notes=4,
          cli=True),
     # --- MIDI
