@@ -127,9 +127,9 @@ def keyboard(source: Annotated[Path, typer.Argument(help="a video or an image")]
         geometry = detect_keyboard_in_video(source, allow_unreliable=allow_unreliable_keyboard)
         frame = next(iter(read_frames(source, [probe(source).n_frames // 2]).values()))
     if debug_image:
-        import cv2
+        from apfd.outputs.overlay import write_png
 
-        cv2.imwrite(str(debug_image), draw_keyboard(frame, geometry))
+        write_png(debug_image, draw_keyboard(frame, geometry))  # its folder made, written whole or not at all
     if geometry.fit is not None:
         err.print(f"keyboard: {geometry.n_keys} keys from {geometry.lowest_pitch}, fit {geometry.fit.summary()}",
                   markup=False, highlight=False)

@@ -23,7 +23,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from apfd.errors import InputError
-from apfd.pipeline.params import VIDEO_ID
+from apfd.pipeline.params import is_safe_id
 from apfd.dataset.fetch import check_url, file_url_path, inside, is_file_url, is_url
 
 VIDEO_SUFFIXES = (".mp4", ".mov", ".mkv", ".webm", ".avi", ".m4v")
@@ -49,7 +49,7 @@ class CatalogEntry(BaseModel):
     @field_validator("video_id")
     @classmethod
     def _safe_id(cls, v: str) -> str:
-        if not VIDEO_ID.match(v) or v in (".", ".."):
+        if not is_safe_id(v):
             raise ValueError("video_id must be 1-128 of A-Z a-z 0-9 . _ -")
         return v
 
@@ -141,7 +141,7 @@ def scan_inbox(inbox: Path) -> list[CatalogEntry]:
     entries = []
     for video in sorted(p for p in inbox.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES and p.is_file()):
         midi = next((video.with_suffix(s) for s in MIDI_SUFFIXES if video.with_suffix(s).is_file()), None)
-        if midi is None or not VIDEO_ID.match(video.stem) or not inside(video, [inbox]) or not inside(midi, [inbox]):
+        if midi is None or not is_safe_id(video.stem) or not inside(video, [inbox]) or not inside(midi, [inbox]):
             continue
         entries.append(CatalogEntry(video_id=video.stem, video=str(video.resolve()), midi=str(midi.resolve()),
                                     title=video.stem))

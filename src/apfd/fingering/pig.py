@@ -67,11 +67,15 @@ def parse_pig(text: str, source: str = "input") -> Notes:
 
 def read_pig(path: str | Path) -> Notes:
     """Read a PIG file (7 or 8 columns; an 8th column is kept only as ground truth)."""
+    from apfd.fingering.limits import check_pig_text, check_size
+
     p = Path(path)
     try:
+        check_size(p)
         text = p.read_text(encoding="utf-8-sig", errors="strict")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read {p}: {exc.__class__.__name__}") from None
+    check_pig_text(text, p.name)
     return parse_pig(text, source=p.name)
 
 

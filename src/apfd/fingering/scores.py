@@ -37,15 +37,20 @@ def split_hands(pitch: np.ndarray) -> np.ndarray:
 
 
 def read_midi(path: Path) -> Score:
-    """Hands from the tracks (the higher of the two highest-sounding tracks is the right hand), or a
-    split at middle C when one track holds both; read and checked by ``apfd.midi.read_tracks``."""
+    """Hands from the tracks (the highest-sounding track is the right hand, the lowest the left, one
+    between them the nearer one's), or a split at middle C when one track holds both; read and
+    checked by ``apfd.midi.read_tracks``."""
     from apfd.midi import read_tracks
 
     tracks = read_tracks(path)
     rows = []
     if len(tracks) >= 2:
-        tracks = sorted(tracks, key=lambda t: -np.mean([n.pitch for n in t]))[:2]
-        for h, t in enumerate(tracks):
+        # the highest-sounding track is the right hand, the lowest the left; a track between them
+        # (a 16-track export) goes to the hand whose track it sounds nearer to: every note is kept
+        means = [float(np.mean([n.pitch for n in t])) for t in tracks]
+        hi, lo = max(means), min(means)
+        for t, m in zip(tracks, means):
+            h = 0 if m == hi or (m != lo and hi - m <= m - lo) else 1
             rows += [(n.start, n.end, n.pitch, h) for n in t]
     else:
         rows = [(n.start, n.end, n.pitch, int(n.pitch < SPLIT_PITCH)) for n in tracks[0]]
@@ -56,8 +61,16 @@ def read_midi(path: Path) -> Score:
 def read_musicxml(path: Path) -> Score:
     import music21
 
+    from apfd.fingering.limits import check_musicxml, musicxml_bytes
+
+    data = musicxml_bytes(path)
+    check_musicxml(data, path.name)
     try:
-        score = music21.converter.parse(str(path))
+        # the checked bytes themselves, never music21's pickle cache (a shared temp folder: a planted
+        # pickle runs its code, a replaced score comes back with its old notes)
+        score = music21.converter.parseData(data, format="musicxml")
+    except InputError:
+        raise
     except Exception as exc:  # music21 raises many types on bad files
         raise InputError(f"{path.name}: not a readable MusicXML file ({exc.__class__.__name__})") from None
     parts = list(score.parts) or [score]

@@ -16,7 +16,13 @@ from apfd.assignment.assigner import AssignParams
 from apfd.errors import InputError
 from apfd.hands.params import MODEL_FRAMES, TrackerParams
 
-VIDEO_ID = re.compile(r"^[A-Za-z0-9._-]{1,128}$")
+VIDEO_ID = re.compile(r"[A-Za-z0-9._-]{1,128}")
+
+
+def is_safe_id(name: str) -> bool:
+    """The one id policy: 1-128 of A-Z a-z 0-9 . _ - and the whole string (``$`` would let a trailing
+    newline through), never ``.`` or ``..``; every id that reaches a file name, a table or a page."""
+    return isinstance(name, str) and VIDEO_ID.fullmatch(name) is not None and name not in (".", "..")
 
 KEYBOARD_FRAMES = 24  # frames combined to find the keyboard
 MAX_STEP = 10  # largest --frame-step / --track-every
@@ -36,7 +42,7 @@ def safe_video_id(video_id: str | None, video: Path) -> str:
         vid = re.sub(r"[^A-Za-z0-9._-]+", "_", name)[:128]
     else:
         vid = video_id
-    if not VIDEO_ID.match(vid) or vid in (".", ".."):
+    if not is_safe_id(vid):
         raise InputError(f"invalid video id {vid!r}: use 1-128 of A-Z a-z 0-9 . _ -")
     return vid
 

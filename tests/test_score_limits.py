@@ -1,0 +1,121 @@
+"""Issue 33's held-back and probe cases that are fixed: bounded score formats, no music21 pickle cache,
+one id policy, every MIDI track kept, an asked-for debug image written."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+import zipfile
+
+import pytest
+
+from apfd.errors import InputError
+from apfd.fingering.limits import MAX_XML_BYTES, check_musicxml
+from apfd.fingering.scores import load_score
+from apfd.pipeline.params import is_safe_id, safe_video_id
+
+HEAD = b'<?xml version="1.0"?><score-partwise version="3.1"><part-list><score-part id="P1"><part-name>x</part-name></score-part></part-list><part id="P1">'
+
+
+def _score(pitches: list[str], extra: bytes = b"") -> bytes:
+    notes = b"".join(f"<note><pitch><step>{p[0]}</step><octave>{p[1]}</octave></pitch><duration>1</duration>"
+                     f"<type>quarter</type></note>".encode() for p in pitches)
+    return (HEAD + b'<measure number="1"><attributes><divisions>1</divisions></attributes>' + extra + notes
+            + b"</measure></part></score-partwise>")
+
+
+def test_a_forward_of_millions_of_divisions_is_refused_before_music21_sees_it(tmp_path):
+    bomb = tmp_path / "bomb.musicxml"
+    bomb.write_bytes(_score(["C4", "D4"], b"<forward><duration>4000000</duration></forward>"))
+    assert bomb.stat().st_size < 1000
+    t0 = time.perf_counter()
+    with pytest.raises(InputError, match="over the limit of 100000"):
+        load_score(bomb)
+    assert time.perf_counter() - t0 < 5  # refused, not computed (a generous bound against a hang)
+
+
+def test_an_mxl_holding_too_much_xml_is_refused_from_its_header(tmp_path):
+    mxl = tmp_path / "big.mxl"
+    padding = b"<!--" + b" " * (MAX_XML_BYTES + 1024) + b"-->"
+    with zipfile.ZipFile(mxl, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        z.writestr("score.xml", _score(["C4"]) + padding)
+    assert mxl.stat().st_size < 2**20  # a small file on disk
+    with pytest.raises(InputError, match="MB of MusicXML"):
+        load_score(mxl)
+
+
+@pytest.mark.parametrize("depth", [70, 20_000])
+def test_deep_nesting_is_refused_in_one_line(depth):
+    data = HEAD + b"<a>" * depth + b"</a>" * depth + b"</part></score-partwise>"
+    with pytest.raises(InputError, match="nested over"):
+        check_musicxml(data, "deep.xml")
+
+
+def test_a_replaced_score_is_read_again_and_no_pickle_is_left(tmp_path, monkeypatch):
+    """music21's cache lives in a shared temp folder: a score must come from its own bytes each time."""
+    import music21.converter
+
+    def no_cache(*args, **kwargs):
+        raise AssertionError("music21's pickle cache was consulted")
+
+    monkeypatch.setattr(music21.converter, "PickleFilter", no_cache)  # what reads and writes the pickles
+    monkeypatch.setenv("TMPDIR", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    score = tmp_path / "s.musicxml"
+    score.write_bytes(_score(["C4", "E4", "G4"]))
+    assert sorted(load_score(score).notes.pitch.tolist()) == [60, 64, 67]
+    score.write_bytes(_score(["D4", "F4"]))
+    assert sorted(load_score(score).notes.pitch.tolist()) == [62, 65]
+    assert not list((tmp_path / "tmp").rglob("*.p*gz")) and not list((tmp_path / "tmp").rglob("*.p"))
+
+
+def test_a_pig_of_a_million_lines_is_refused_before_parsing(tmp_path):
+    pig = tmp_path / "big.txt"
+    pig.write_text("//Version: PianoFingering_v170101\n" + "0\t0.0\t0.5\tC4\t64\t80\t0\t1\n" * 1_000_000)
+    with pytest.raises(InputError, match="over the limit"):
+        load_score(pig)
+
+
+def test_every_track_of_a_sixteen_track_midi_is_kept(tmp_path):
+    import pretty_midi
+
+    pm = pretty_midi.PrettyMIDI()
+    for t in range(16):
+        inst = pretty_midi.Instrument(0)
+        inst.notes += [pretty_midi.Note(80, 50 + t, 0.5 * k, 0.5 * k + 0.4) for k in range(4)]
+        pm.instruments.append(inst)
+    pm.write(str(tmp_path / "t16.mid"))
+    notes = load_score(tmp_path / "t16.mid").notes
+    assert len(notes) == 64
+    right = notes.pitch[notes.hand == 0]
+    left = notes.pitch[notes.hand == 1]
+    assert len(right) and len(left) and right.min() > left.max()  # the higher tracks are the right hand
+
+
+@pytest.mark.parametrize("name", ["ab\n", "a\nb", "..", ".", "", "a" * 129, "a/b", "é"])
+def test_one_id_policy_refuses_what_the_catalog_refuses(name, tmp_path):
+    from apfd.dataset.catalog import CatalogEntry
+
+    assert not is_safe_id(name)
+    with pytest.raises(InputError, match="invalid video id"):
+        safe_video_id(name, tmp_path / "v.mp4")
+    with pytest.raises(ValueError):
+        CatalogEntry(video_id=name, video="v.mp4", midi="v.mid")
+
+
+def test_keyboard_debug_image_into_a_missing_folder_is_written(tmp_path):
+    import cv2
+    import numpy as np
+
+    from apfd.keyboard.geometry import KeyboardLayout
+    from tests.keyboard_render import random_geometry, render
+
+    rng = np.random.default_rng(3)
+    image = tmp_path / "k.png"
+    cv2.imwrite(str(image), render(random_geometry(rng, (1280, 360), KeyboardLayout(21, 88)), (1280, 360), rng))
+    debug = tmp_path / "missing" / "folder" / "debug.png"
+    r = subprocess.run([sys.executable, "-m", "apfd.cli", "keyboard", str(image), "--debug-image", str(debug)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert debug.is_file() and cv2.imread(str(debug)) is not None
