@@ -119,3 +119,43 @@ def test_keyboard_debug_image_into_a_missing_folder_is_written(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert debug.is_file() and cv2.imread(str(debug)) is not None
+
+
+@pytest.mark.parametrize("name", ["DATASET", "WORK", "INBOX", "CATALOG", "CORRECTIONS", "CACHE"])
+def test_a_folder_setting_is_read_one_way(name, monkeypatch, tmp_path):
+    """``~`` is expanded where the setting is read (every user of it sees the same folder); an empty
+    value is a one-line error instead of the working folder."""
+    from apfd.config import settings
+    from apfd.errors import ConfigError
+
+    monkeypatch.setenv("HOME", str(tmp_path))
+    monkeypatch.setenv(f"APFD_{name}", "~/ds")
+    s = settings()
+    assert {"DATASET": s.dataset_dir, "WORK": s.work_dir, "INBOX": s.inbox_dir, "CATALOG": s.catalog_file,
+            "CORRECTIONS": s.corrections_dir, "CACHE": s.cache_dir}[name] == tmp_path / "ds"
+    monkeypatch.setenv(f"APFD_{name}", "  ")
+    with pytest.raises(ConfigError, match=f"APFD_{name}.*must not be empty"):
+        settings()
+
+
+@pytest.mark.parametrize("text", ['<img src=x onerror="alert(1)">', "<script>alert(1)</script>", "# Heading",
+                                  "[click](javascript:alert(1))", "two\nlines | and a pipe", "**bold** `code`"])
+def test_catalog_text_reaches_the_card_inert(text):
+    import html
+
+    import polars as pl
+
+    from apfd.dataset.card import card_markdown, md_text
+
+    cell = md_text(text)
+    assert "\n" not in cell and "<" not in cell and ">" not in cell
+    assert "|" not in cell.replace("\\|", "") and "](" not in cell and not cell.startswith("#")
+    # what a Markdown reader shows is the text itself (backslash escapes and entities undone)
+    import re
+    assert html.unescape(re.sub(r"\\(.)", r"\1", cell)) == " ".join(text.split())
+    videos = pl.DataFrame({"video_id": ["v"], "status": ["ok"], "title": [text], "composer": [text],
+                           "licence": [text], "n_notes": [1]})
+    notes = pl.DataFrame({"probs": [[0.1] * 10], "status": ["ok"]})
+    card = card_markdown({"name": "1", "committed_at": "now", "notes_version": 0, "videos_version": 0}, notes, videos)
+    row = next(line for line in card.splitlines() if line.startswith("| v |"))
+    assert len(re.findall(r"(?<!\\)\|", row)) == 6  # five cells, none broken by the text

@@ -40,6 +40,25 @@ class Settings(BaseSettings):
     dask_address: str | None = None  # e.g. tcp://host:8786; given alone, it implies task_runner=dask
     max_workers: int = Field(default=2, ge=1, le=256)  # videos at once (threads, or a temporary Dask cluster's workers)
 
+    @field_validator("home", "dataset", "work", "cache", "prefect_home", "catalog", "inbox", "corrections",
+                     "shared_data", mode="before")
+    @classmethod
+    def _one_path_policy(cls, v):
+        """Every folder setting read one way: ``~`` expanded here (deltalake would expand it, the lock file
+        and the printed path would not), an empty value refused (it meant the working folder itself)."""
+        if v is None:
+            return v
+        if not str(v).strip():
+            raise ValueError("must not be empty (unset it for the default)")
+        return Path(str(v)).expanduser()
+
+    @field_validator("allowed_roots", mode="before")
+    @classmethod
+    def _expand_roots(cls, roots):
+        if isinstance(roots, (list, tuple)):
+            return [Path(str(r)).expanduser() if str(r).strip() else r for r in roots]
+        return roots
+
     @field_validator("allowed_roots", mode="after")
     @classmethod
     def _absolute_roots(cls, roots: list[Path]) -> list[Path]:

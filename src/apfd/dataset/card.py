@@ -37,6 +37,17 @@ def finger_counts(notes: pl.DataFrame) -> dict[str, int]:
     return {f: int(got.get(f, 0)) for f in FINGERS}
 
 
+def md_text(value: object) -> str:
+    """Catalog text as inert Markdown: one line, HTML and Markdown syntax escaped, table cells safe
+    (a composer like ``<img onerror=...>``, ``# heading``, ``[x](javascript:...)`` or a newline
+    reaches the card as the characters it is, not as markup)."""
+    import html
+
+    text = " ".join(str(value).split())  # newlines and tabs: one line
+    text = html.escape(text, quote=True)
+    return "".join("\\" + c if c in "\\`*_[]()#|!~" else c for c in text)  # inline syntax (not at a line start)
+
+
 def card_markdown(build: dict, notes: pl.DataFrame, videos: pl.DataFrame, scores_dir: Path | None = None) -> str:
     ok = videos.filter(pl.col("status") == "ok")
     composers = ok["composer"].drop_nulls().unique().sort().to_list()
@@ -48,7 +59,7 @@ def card_markdown(build: dict, notes: pl.DataFrame, videos: pl.DataFrame, scores
         "",
         f"- videos: {len(ok)} ({len(videos) - len(ok)} failed and excluded)",
         f"- notes: {notes.height} ({_status_counts(notes)})",
-        f"- composers: {', '.join(composers) if composers else 'none recorded'}",
+        f"- composers: {', '.join(md_text(c) for c in composers) if composers else 'none recorded'}",
         f"- committed: {build['committed_at']} (Delta versions: notes {build['notes_version']}, "
         f"videos {build['videos_version']})",
         "",
@@ -63,8 +74,8 @@ def card_markdown(build: dict, notes: pl.DataFrame, videos: pl.DataFrame, scores
         "|---|---|---|---|---|",
     ]
     for r in ok.sort("video_id").iter_rows(named=True):
-        lines.append(f"| {r['video_id']} | {r['title'] or ''} | {r['composer'] or ''} | {r['n_notes']} | "
-                     f"{r['licence'] or 'unknown'} |")
+        lines.append(f"| {r['video_id']} | {md_text(r['title'] or '')} | {md_text(r['composer'] or '')} | "
+                     f"{r['n_notes']} | {md_text(r['licence'] or 'unknown')} |")
     scored = [r["video_id"] for r in ok.sort("video_id").iter_rows(named=True)
               if (scores_dir / f"{r['video_id']}.svg").is_file()] if scores_dir is not None else []
     if scored:
@@ -98,8 +109,10 @@ def _status_counts(notes: pl.DataFrame) -> str:
     """``58 with a finger distribution (2 corrected by a reviewer), 1 with no hand seen``: every note counted once."""
     with_probs = notes.filter(pl.col("probs").is_not_null()).height
     human = notes.filter(pl.col("status") == "human").height
-    parts = [f"{with_probs} with a finger distribution" + (f" ({human} of them corrected by a reviewer)" if human
-                                                          else "")]
+    unaligned = notes.filter(pl.col("status") == "unaligned").height
+    marks = [f"{human} of them corrected by a reviewer"] * bool(human) + \
+        [f"{unaligned} of them unaligned: their MIDI failed the pairing test"] * bool(unaligned)
+    parts = [f"{with_probs} with a finger distribution" + (f" ({'; '.join(marks)})" if marks else "")]
     labels = {"no_hand": "with no hand seen", "outside_keyboard": "outside the keyboard",
               "outside_video": "outside the video"}
     for status, label in labels.items():
