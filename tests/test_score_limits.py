@@ -159,3 +159,34 @@ def test_catalog_text_reaches_the_card_inert(text):
     card = card_markdown({"name": "1", "committed_at": "now", "notes_version": 0, "videos_version": 0}, notes, videos)
     row = next(line for line in card.splitlines() if line.startswith("| v |"))
     assert len(re.findall(r"(?<!\\)\|", row)) == 6  # five cells, none broken by the text
+
+
+def test_an_inbox_name_with_two_videos_is_taken_once_at_most(tmp_path, caplog):
+    from apfd.dataset.catalog import scan_inbox
+
+    for name in ("dup.mp4", "dup.mov", "dup.mid", "solo.mp4", "solo.mid"):
+        (tmp_path / name).write_bytes(b"x")
+    with caplog.at_level("WARNING", logger="apfd"):
+        ids = [e.video_id for e in scan_inbox(tmp_path)]
+    assert ids == ["solo"]
+    assert "dup has 2 videos (dup.mov, dup.mp4)" in caplog.text
+
+
+@pytest.mark.parametrize("times", [("-1.0", "0.5"), ("nan", "0.5"), ("0.5", "inf"), ("0.9", "0.1")])
+def test_pig_times_that_are_not_a_performances_are_one_line(times, tmp_path):
+    pig = tmp_path / "bad.txt"
+    pig.write_text(f"0\t{times[0]}\t{times[1]}\tC4\t64\t80\t0\n1\t1.0\t1.5\tD4\t64\t80\t0\n")
+    with pytest.raises(InputError, match="times must be finite"):
+        load_score(pig)
+
+
+def test_predict_leaves_nothing_when_its_score_cannot_be_written(tmp_path):
+    pig = tmp_path / "in.txt"
+    pig.write_text("0\t0.0\t0.5\tC4\t64\t80\t0\n1\t0.5\t1.0\tD4\t64\t80\t0\n")
+    out, blocked = tmp_path / "out.pig", tmp_path / "taken.musicxml"
+    blocked.mkdir()  # the score's name is a folder: writing it fails
+    r = subprocess.run([sys.executable, "-m", "apfd.cli", "fingering", "predict", str(pig), "--out", str(out),
+                        "--musicxml", str(blocked)], capture_output=True, text=True, timeout=300)
+    assert r.returncode != 0
+    assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.txt", "taken.musicxml"]  # no temporary left

@@ -45,6 +45,7 @@ LINE_TOLERANCE_FRAMES = 1  # a window within this of the line is on it (the land
 MAX_MEAN_DEFICIT = 0.015  # mean over windows of the deficit (log-likelihood per note)
 MAX_WINDOW_DEFICIT = 0.25  # one window this far off the line: a passage on another clock
 PRIOR_ON_LINE = 0.99  # belief that a window follows the line before its evidence
+NEAR_VIDEO_S = 2.0  # notes this far outside the video are still looked at (the clock's reach)
 
 
 @dataclass
@@ -194,12 +195,26 @@ def shuffled_within(notes: Notes, rng: np.random.Generator, window_s: float = NU
 
 
 def check_pairing(assigner: FingerAssigner, notes: Notes, offset: float, seed: int = 0) -> Pairing:
-    """The pairing test of ``notes`` at ``offset`` against ``assigner``'s fingertips (module doc)."""
+    """The pairing test of ``notes`` at ``offset`` against ``assigner``'s fingertips (module doc).
+
+    Only the notes near the video are looked at (a MIDI hours long on a clip of seconds costs what
+    the clip's notes cost); the others keep support 1 and are ``outside_video`` anyway."""
+    t = notes.onset + offset
+    duration = assigner.n_frames / assigner.fps
+    near = (t >= -NEAR_VIDEO_S) & (t < duration + NEAR_VIDEO_S)
+    sub = Notes(notes.onset[near], notes.offset[near], notes.pitch[near], notes.velocity[near])
+    result = _check(assigner, sub, offset, seed, _coverage(assigner, notes, offset))
+    support = np.ones(len(notes))
+    support[near] = result.support
+    result.support = support
+    return result
+
+
+def _check(assigner: FingerAssigner, notes: Notes, offset: float, seed: int, coverage: dict) -> Pairing:
     from apfd import stop
 
     targets = key_targets(notes.pitch, assigner.keyboard, assigner.params)
     hits, inside = note_hits(assigner, targets, notes.onset + offset)
-    coverage = _coverage(assigner, notes, offset)
     inside &= hand_seen(assigner, notes.onset + offset)
     n_inside = int(inside.sum())
     if n_inside < MIN_TESTED_NOTES:

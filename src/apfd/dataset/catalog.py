@@ -17,6 +17,7 @@ a folder where dropping ``NAME.mp4`` + ``NAME.mid`` registers the video ``NAME``
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import yaml
@@ -134,12 +135,21 @@ def load_catalog(path: Path, roots: list[Path] | None = None) -> list[CatalogEnt
 
 
 def scan_inbox(inbox: Path) -> list[CatalogEntry]:
-    """Entries for every ``NAME.<video>`` with a ``NAME.mid`` beside it (others wait)."""
+    """Entries for every ``NAME.<video>`` with a ``NAME.mid`` beside it (others wait); a name with two
+    videos (``dup.mp4`` and ``dup.mov``) is taken by neither, with a warning, rather than twice."""
     inbox = Path(inbox)
     if not inbox.is_dir():
         return []
     entries = []
-    for video in sorted(p for p in inbox.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES and p.is_file()):
+    videos = sorted(p for p in inbox.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES and p.is_file())
+    stems = [v.stem for v in videos]
+    for video in videos:
+        if stems.count(video.stem) > 1:  # dup.mp4 + dup.mov: which one the MIDI belongs to is unknown
+            if video == next(v for v in videos if v.stem == video.stem):
+                logging.getLogger("apfd").warning(
+                    "inbox: %s has %d videos (%s): none taken until one is left", video.stem,
+                    stems.count(video.stem), ", ".join(v.name for v in videos if v.stem == video.stem))
+            continue
         midi = next((video.with_suffix(s) for s in MIDI_SUFFIXES if video.with_suffix(s).is_file()), None)
         if midi is None or not is_safe_id(video.stem) or not inside(video, [inbox]) or not inside(midi, [inbox]):
             continue

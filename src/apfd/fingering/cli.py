@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import typer
@@ -20,15 +21,29 @@ def predict(score: Path = typer.Argument(..., help="PIG .txt, MIDI or MusicXML")
     """Finger every note; the PIG output keeps the input's notes, order and columns."""
     from apfd.fingering.model import default_model, load_dir
     from apfd.fingering.pig import format_pig
+    from apfd.contract import atomic_write_bytes
     from apfd.fingering.scores import load_score, write_musicxml
 
     loaded = load_score(score)
     if len(loaded.notes) == 0:
         raise InputError(f"{score.name}: no notes")
     fingers = (load_dir(model) if model else default_model()).predict(loaded.notes)
-    out.write_text(format_pig(loaded.notes, fingers))
-    if musicxml is not None:
-        write_musicxml(loaded, fingers, musicxml)
+    text = format_pig(loaded.notes, fingers).encode()
+    # both outputs or neither: the score is written under a temporary name and renamed into place,
+    # then the PIG text is written whole; a failure or a signal removes what was begun
+    staged = placed = None
+    try:
+        if musicxml is not None:
+            staged = musicxml.with_name(f".{musicxml.name}.{os.getpid()}.tmp{musicxml.suffix}")
+            write_musicxml(loaded, fingers, staged)
+            os.replace(staged, musicxml)
+            staged, placed = None, musicxml
+        atomic_write_bytes(out, text)
+        placed = None
+    finally:
+        for path in (staged, placed):
+            if path is not None:
+                path.unlink(missing_ok=True)
     typer.echo(f"{out}: {len(fingers)} notes fingered")
 
 

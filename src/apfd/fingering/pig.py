@@ -60,6 +60,11 @@ def parse_pig(text: str, source: str = "input") -> Notes:
         raise InputError(f"{source}: malformed PIG line ({exc})") from None
     if not set(hand.tolist()) <= {0, 1}:
         raise InputError(f"{source}: channel must be 0 (right) or 1 (left)")
+    bad = np.flatnonzero(~(np.isfinite(onset) & np.isfinite(offset) & (onset >= 0) & (offset >= onset)))
+    if len(bad):
+        i = int(bad[0])
+        raise InputError(f"{source}: note {rows[i][0]} has onset {rows[i][1]} and offset {rows[i][2]}: "
+                         "times must be finite seconds, onset >= 0 and offset >= onset")
     pitch = np.array([pitch_from_name(r[3]) for r in rows])
     fingers = [r[7].strip() if len(r) > 7 else "" for r in rows]
     return Notes(onset, offset, pitch, hand, fingers, rows)
