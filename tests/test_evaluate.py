@@ -1,3 +1,4 @@
+import numpy as np
 import polars as pl
 import pytest
 
@@ -21,3 +22,18 @@ def test_table_one_precision_recall_f1():
     assert (t5["precision"], t5["recall"]) == (1.0, 0.5)
     assert (t9["precision"], t9["recall"]) == (1.0, 0.25)
     assert t9["f1"] == pytest.approx(2 * 0.25 / 1.25)
+
+
+def test_reliability_bins_are_the_ece_s_own():
+    from apfd.assignment.evaluate import calibration_error
+
+    truth = frame([(60, 1.0, "R", 1, 1.0), (62, 1.5, "R", 2, 1.0), (64, 2.0, "R", 3, 1.0), (65, 2.5, "R", 4, 1.0)])
+    pred = frame([(60, 1.0, "R", 1, 0.95), (62, 1.5, "R", 2, 0.91), (64, 2.0, "R", 4, 0.55), (65, 2.5, "R", 4, 0.52)])
+    r = evaluate(pred, truth)
+    assert [(b["lo"], b["notes"]) for b in r["reliability"]] == [(0.5, 2), (0.9, 2)]
+    low, high = r["reliability"]
+    assert (low["accuracy"], high["accuracy"]) == (0.5, 1.0)
+    assert low["mean_confidence"] == pytest.approx(0.535) and high["mean_confidence"] == pytest.approx(0.93)
+    gap = (2 * abs(0.5 - 0.535) + 2 * abs(1.0 - 0.93)) / 4
+    assert r["calibration_error"] == pytest.approx(gap)
+    assert calibration_error(pred["confidence"].to_numpy(), np.array([True, True, False, True])) == pytest.approx(gap)

@@ -34,7 +34,7 @@ from apfd.assignment.calibration import TipCalibration
 from apfd.assignment.calibration import estimate as estimate_calibration
 from apfd.assignment.decode import decode
 from apfd.assignment.features import (finger_extension, hand_disorder, narrow_parts, near_weights, relabel_hands,
-                                      tip_jitter)
+                                      thumb_crossing, tip_jitter)
 
 SPARSE_REACH = 1.5  # frames from a model frame at which a note's evidence reaches 0 (survey tracks)
 LOG_FLOOR = -12.0  # log-likelihood floor for the offset search (a fingertip ~5 sigma away)
@@ -42,6 +42,8 @@ LOG_FLOOR = -12.0  # log-likelihood floor for the offset search (a fingertip ~5 
 
 CALIBRATION_SCALE = 0.35
 ROBUST_WEIGHT = 0.0003  # AssignParams.robust_weight in improved mode
+PRIOR_WEIGHT = 0.5  # AssignParams.prior_weight in improved mode (with the sequence decode)
+SWAP_MAX = 1.0  # AssignParams.swap_max in improved mode
 
 
 @dataclass(frozen=True)
@@ -101,6 +103,17 @@ class AssignParams:
     #: a hand's long fingers out of order (``hand_disorder``) widen its tips' Gaussians by this
     #: share (white keys per white key of disorder; 0: off)
     disorder_scale: float = 1.0
+    #: issue 29 (docs/assignment.md, "Musical prior"): the weight of the shipped fingering model's
+    #: chain in the sequence decode (a product of experts with the video evidence; 0: off); improved
+    #: mode 0.5, chosen leave-one-video-out (scripts/prior_weight.py)
+    prior_weight: float | None = None
+    #: issue 29: a hand whose thumb tip lies more than ``swap_from`` white keys on the little
+    #: finger's side of its index tip (``thumb_crossing``) may have the two drawn the wrong way
+    #: round: the frame's evidence mixes in the reading with the two tips exchanged, with a weight
+    #: rising to ``swap_max`` ``swap_ramp`` white keys further (0: off; improved mode 1.0)
+    swap_from: float = 0.3
+    swap_ramp: float = 0.5
+    swap_max: float | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in ("paper", "improved"):
@@ -114,6 +127,10 @@ class AssignParams:
             object.__setattr__(self, "calibration_scale", CALIBRATION_SCALE if improved else 1.0)
         if self.robust_weight is None:
             object.__setattr__(self, "robust_weight", ROBUST_WEIGHT if improved else 0.0)
+        if self.prior_weight is None:
+            object.__setattr__(self, "prior_weight", PRIOR_WEIGHT if improved and self.sequence else 0.0)
+        if self.swap_max is None:
+            object.__setattr__(self, "swap_max", SWAP_MAX if improved else 0.0)
 
 
 def fingertips(landmarks: np.ndarray, dip_blend: float = 0.0) -> np.ndarray:
@@ -190,6 +207,8 @@ class FingerAssigner:
         #: keys in this frame (white keys; 0 for a plausible hand): they never cross each other, so a
         #: bunched or reversed hand is the landmark model's failure (blur, a steep view)
         self.disorder = hand_disorder(self.tip_x) if params.rectified else np.zeros(self.tip_x.shape)
+        #: [n_frames, 2] how far each hand's thumb tip lies past its index tip (``thumb_crossing``)
+        self.crossing = thumb_crossing(self.tip_x) if params.rectified else np.zeros((self.n_frames, 2))
 
     def fingerprint_parts(self) -> tuple:
         """What the scores depend on, for content cache keys (``apfd.fingerprint``)."""
@@ -243,7 +262,8 @@ class FingerAssigner:
                 ll = self.evidence(targets, frames, scale, self.calibration.dx, narrow)
                 probs, n_frames, status = self._mixture(notes, targets, frames, valid, ll, exclusive=False)
         if p.sequence:
-            probs[ok] = decode(np.where(ok[:, None], probs, 0.0), notes, targets.centre, ok, p.chord_window_s)[ok]
+            probs[ok] = decode(np.where(ok[:, None], probs, 0.0), notes, targets.centre, ok, p.chord_window_s,
+                               prior_weight=p.prior_weight)[ok]
         elif p.chord_exclusive:
             probs = exclusive_marginals(probs, chords(notes.onset, ok, p.chord_window_s))
         return probs, n_frames, status
@@ -278,6 +298,8 @@ class FingerAssigner:
             # (a black key's tip 0.15 white keys past its edge lost 6 nats to a neighbour)
             ll = ll - 0.5 * back * (out / self.params.outline_sigma) ** 2
         ll = np.where(np.isfinite(ll), ll, -np.inf)
+        if self.params.swap_max > 0:
+            ll = self._swap_mixture(ll, frames)
         if self.params.robust_weight > 0:
             broad = -0.5 * ((x - targets.centre[:, None, None]) / (self.params.robust_sigma * targets.sigma[:, None, None])) ** 2
             ll = np.logaddexp(ll, np.log(self.params.robust_weight) + np.where(np.isfinite(broad), broad, -np.inf))
@@ -291,6 +313,22 @@ class FingerAssigner:
             unseen = ~np.isfinite(x)
             ll = np.where(seen & unseen, self.params.outlier_log, np.where(seen, ll, -np.inf))
         return ll
+
+    def _swap_mixture(self, ll: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """[n, W, 10] ``ll`` where a hand's thumb tip lies past its index tip: a mixture, with the
+        weight the crossing earns, of the reading as drawn and with the two tips exchanged."""
+        p = self.params
+        q = p.swap_max * np.clip((self.crossing[frames] - p.swap_from) / p.swap_ramp, 0.0, 1.0)  # [n, W, 2]
+        if not q.any():
+            return ll
+        out = ll.copy()
+        for h in (0, 1):
+            t, i = 5 * h, 5 * h + 1
+            w = q[..., h]
+            keep, swap = np.log(np.maximum(1.0 - w, 1e-300)), np.log(np.maximum(w, 1e-300))
+            out[..., t] = np.logaddexp(keep + ll[..., t], swap + ll[..., i])
+            out[..., i] = np.logaddexp(keep + ll[..., i], swap + ll[..., t])
+        return out
 
     def _mixture(self, notes: Notes, targets: KeyTargets, frames: np.ndarray, valid: np.ndarray,
                  ll: np.ndarray, exclusive: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

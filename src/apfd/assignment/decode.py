@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from apfd.assignment.prior import hand_prior
 from apfd.midi import Notes
 
 #: log-penalties of the chain's transitions
@@ -101,19 +102,28 @@ def _lse(a: np.ndarray, axis: int) -> np.ndarray:
 
 
 def decode(probs: np.ndarray, notes: Notes, centre: np.ndarray, ok: np.ndarray,
-           chord_window_s: float = 0.03, floor: float = 1e-4) -> np.ndarray:
-    """Per-note distributions [n, 10] after the per-hand chain decode (rows not ``ok`` unchanged)."""
+           chord_window_s: float = 0.03, floor: float = 1e-4, prior_weight: float = 0.0) -> np.ndarray:
+    """Per-note distributions [n, 10] after the per-hand chain decode (rows not ``ok`` unchanged).
+
+    ``prior_weight`` > 0: the chain is the fingering model's (``apfd.assignment.prior``), its
+    log-scores times the weight added to the evidence and to the transitions above."""
     out = probs.copy()
     hand_p = np.stack([np.nansum(probs[:, :5], axis=1), np.nansum(probs[:, 5:], axis=1)], axis=1)
     hand_of = np.argmax(hand_p, axis=1)
     for h in (0, 1):
-        idx = chain_order(notes, np.flatnonzero(ok & (hand_of == h)))
-        if len(idx) == 0:
+        rows = np.flatnonzero(ok & (hand_of == h))
+        if len(rows) == 0:
             continue
+        prior = hand_prior(notes, rows, left=h == 0) if prior_weight > 0 else None
+        idx = prior.order if prior is not None else chain_order(notes, rows)
         share = probs[idx][:, 5 * h:5 * h + 5]
         share = share / np.maximum(share.sum(axis=1, keepdims=True), 1e-300)
         emission = np.log(np.maximum(share, floor))
         trans = [transition(a, b, notes, centre, h, chord_window_s) for a, b in zip(idx[:-1], idx[1:])]
+        if prior is not None:
+            emission = emission + prior_weight * prior.emit
+            emission[0] += prior_weight * prior.init
+            trans = [t + prior_weight * prior.trans[i + 1] for i, t in enumerate(trans)]
         marg = forward_backward(emission, trans)
         out[idx, 5 * h:5 * h + 5] = marg * hand_p[idx, h][:, None]
     return out

@@ -67,6 +67,20 @@ def calibration_error(confidence: np.ndarray, correct: np.ndarray, bins: int = 1
     return gap / len(confidence)
 
 
+def reliability(confidence: np.ndarray, correct: np.ndarray, bins: int = 10) -> list[dict]:
+    """The reliability diagram behind :func:`calibration_error`: per equal-width confidence bin
+    with notes, its range, note count, mean confidence and accuracy (a calibrated bin has the two
+    equal)."""
+    which = np.minimum((np.clip(confidence, 0, 1) * bins).astype(int), bins - 1)
+    rows = []
+    for b in range(bins):
+        sel = which == b
+        if sel.any():
+            rows.append({"lo": b / bins, "hi": (b + 1) / bins, "notes": int(sel.sum()),
+                         "mean_confidence": float(confidence[sel].mean()), "accuracy": float(correct[sel].mean())})
+    return rows
+
+
 def evaluate(pred: pl.DataFrame, truth: pl.DataFrame) -> dict:
     m = match(pred, truth)
     n = len(m)
@@ -86,6 +100,7 @@ def evaluate(pred: pl.DataFrame, truth: pl.DataFrame) -> dict:
     return {
         "truth_notes": n,
         "calibration_error": calibration_error(conf[has_pred], correct[has_pred]),
+        "reliability": reliability(conf[has_pred], correct[has_pred]),
         "matched": int(m["pred_row"].is_not_null().sum()),
         "accuracy": float(np.mean(correct)),
         "hand_accuracy": float((m["hand_pred"] == m["hand"]).fill_null(False).mean()),

@@ -62,6 +62,20 @@ def hand_disorder(x: np.ndarray, gap: float = 0.3) -> np.ndarray:
     return out
 
 
+def thumb_crossing(x: np.ndarray) -> np.ndarray:
+    """[n_frames, 2] per hand (L, R): how far (white keys) the thumb's tip lies on the little
+    finger's side of the index's tip (0 where it lies on its own side or either is unseen).
+
+    Issue 29: on Fuer Elise's broken chords the landmark model draws the left thumb's tip under the
+    index (and the index where the thumb is): the two tips cross by 1-2 white keys, which a thumb
+    passing under the hand does only briefly and by less."""
+    out = np.zeros((len(x), 2))
+    for h, direction in ((0, -1.0), (1, 1.0)):
+        cross = direction * (x[:, 5 * h] - x[:, 5 * h + 1])
+        out[:, h] = np.nan_to_num(np.clip(cross, 0.0, None), nan=0.0)
+    return out
+
+
 def tip_jitter(x: np.ndarray) -> np.ndarray:
     """[n_frames, 10] how far each fingertip jumps at a frame (|dx|, 0 where a neighbour frame is
     unknown): the smallest of its move from the frame before, its move to the frame after and its

@@ -20,7 +20,8 @@ app = typer.Typer()
 def evaluate(pred: Annotated[Path, typer.Argument(help="predicted notes.parquet", metavar="PRED")],
              truth: Annotated[Path, typer.Argument(help="truth notes (.parquet or .jsonl)", metavar="TRUTH")],
              as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False) -> None:
-    """Accuracy and precision/recall/F1 at confidence thresholds 0, 0.5, 0.9 (paper's Table 1)."""
+    """Accuracy and precision/recall/F1 at confidence thresholds 0, 0.5, 0.9 (paper's Table 1), and the
+    reliability diagram's bins (notes, mean confidence, accuracy per tenth of confidence)."""
     from apfd.assignment.evaluate import evaluate as run, load_fingering
 
     result = run(load_fingering(pred), load_fingering(truth))
@@ -35,6 +36,11 @@ def evaluate(pred: Annotated[Path, typer.Argument(help="predicted notes.parquet"
         table.add_row(f"{r['threshold']:g}", f"{r['precision']:.3f}", f"{r['recall']:.3f}", f"{r['f1']:.3f}",
                       str(r["notes"]))
     out.print(table)
+    bins = Table("confidence bin", "notes", "mean confidence", "accuracy", title="reliability diagram")
+    for b in result["reliability"]:
+        bins.add_row(f"{b['lo']:.1f}-{b['hi']:.1f}", str(b["notes"]), f"{b['mean_confidence']:.3f}",
+                     f"{b['accuracy']:.3f}")
+    out.print(bins)
 
 
 @app.command("eval-hands", epilog=examples("apfd eval-hands frames/", "apfd eval-hands frames/ --no-keyboard --json"))

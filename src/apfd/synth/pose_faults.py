@@ -1,0 +1,37 @@
+"""The landmark model's failures on real footage, injected into drawn landmarks (issue 29).
+
+On Fuer Elise's left-hand broken chords (E2-E3-G#3 5-2-1) the landmark model draws the thumb's tip
+under the index finger and the index's tip where the thumb presses: the tips cross by 1-2 white
+keys and the index is read, sure, on the thumb's key. The renderer draws a correct hand, so the
+synthetic suites never showed it; :func:`thumb_under_index` draws it into a case's landmarks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from apfd.hands.topology import TIPS
+from apfd.keyboard.geometry import KeyboardGeometry
+
+#: how far past the index's tip the thumb's is drawn (white keys, toward the little finger)
+UNDER = 0.4
+
+
+def thumb_under_index(landmarks: np.ndarray, keyboard: KeyboardGeometry, video_onsets: np.ndarray,
+                      hands: np.ndarray, fingers: np.ndarray, hand: str, fps: float,
+                      frames: int = 4) -> np.ndarray:
+    """``landmarks`` [n_frames, 2, 21, >=2] with, from each onset of ``hand``'s thumb (video time)
+    for ``frames`` frames, the index's tip drawn where the thumb's was and the thumb's tip ``UNDER``
+    white keys past it, on the little finger's side (image x; a camera above the keys)."""
+    out = np.array(landmarks, dtype=np.float64, copy=True)
+    h = 0 if hand == "L" else 1
+    toward_little = -1.0 if hand == "L" else 1.0
+    px = keyboard.width_px / keyboard.layout.n_white * UNDER
+    thumb, index = TIPS[0], TIPS[1]
+    for t in np.asarray(video_onsets)[(np.asarray(hands) == hand) & (np.asarray(fingers) == 1)]:
+        start = int(round(t * fps))
+        for f in range(max(start, 0), min(start + frames, len(out))):
+            thumb_at, index_at = out[f, h, thumb, :2].copy(), out[f, h, index, :2].copy()
+            out[f, h, index, :2] = thumb_at
+            out[f, h, thumb, :2] = index_at + [toward_little * px, 0.0]
+    return out

@@ -1,0 +1,127 @@
+"""Issue 29 ("Sure means right"): the musical prior in the sequence decode, the thumb / index swap
+where the landmark model draws the thumb under the index, and the real Fuer Elise's targets."""
+
+import numpy as np
+import polars as pl
+import pytest
+
+from apfd.assignment.assigner import AssignParams, FingerAssigner, notes_table
+from apfd.assignment.decode import decode
+from apfd.assignment.evaluate import evaluate, load_fingering, match
+from apfd.assignment.features import thumb_crossing
+from apfd.assignment.prior import hand_prior
+from apfd.midi import Notes
+from apfd.synth.pose_faults import thumb_under_index
+from apfd.synth.suite import hard_landmarks
+
+#: the default before issue 29: no prior, no swap
+BEFORE = AssignParams(prior_weight=0.0, swap_max=0.0)
+
+
+def scored(lm, kb, fps, notes, offset, truth, params: AssignParams) -> dict:
+    probs, n_frames, status = FingerAssigner(lm, kb, fps, params).distributions(notes, offset)
+    pred = pl.from_arrow(notes_table("x", notes, offset, probs, n_frames, status))
+    return outcome(pred.select("pitch", "onset_s", "hand", "finger", "confidence"), truth)
+
+
+def outcome(pred: pl.DataFrame, truth: pl.DataFrame) -> dict:
+    r = evaluate(pred, truth)
+    m = match(pred, truth)
+    wrong = ~((m["hand_pred"] == m["hand"]) & (m["finger_pred"] == m["finger"])).fill_null(False).to_numpy()
+    conf = m["confidence_pred"].fill_null(-1.0).to_numpy()
+    at = {t["threshold"]: t for t in r["table"]}
+    return {"accuracy": r["accuracy"], "wrong": int(wrong.sum()), "wrong_sure": int((wrong & (conf > 0.9)).sum()),
+            "precision_05": at[0.5]["precision"], "recall_05": at[0.5]["recall"]}
+
+
+def test_thumb_crossing_is_measured_on_each_hand_s_own_side():
+    x = np.full((2, 10), np.nan)
+    x[0, :5] = [20.0, 21.0, 19.5, 18.5, 17.5]  # left hand: thumb 1 white key past the index (lower)
+    x[0, 5:] = [30.0, 31.0, 32.0, 33.0, 34.0]  # right hand as it should be
+    x[1, 5:] = [31.6, 31.0, 32.0, 33.0, 34.0]  # right thumb 0.6 past its index (higher); left unseen
+    np.testing.assert_allclose(thumb_crossing(x), [[1.0, 0.0], [0.0, 0.6]])
+
+
+def test_the_prior_breaks_a_tie_but_never_overrules_clear_evidence():
+    # the left hand's broken chord E2-E3-G#3 played 5-2-1: the model's chain knows the top note's thumb
+    notes = Notes.from_arrays([0.0, 0.15, 0.3], [0.14, 0.29, 0.6], [40, 52, 56], [80, 80, 80])
+    rows = np.arange(3)
+    prior = hand_prior(notes, rows, left=True)
+    assert sorted(prior.order.tolist()) == [0, 1, 2] and prior.emit.shape == (3, 5)
+    np.testing.assert_allclose(np.exp(prior.emit).sum(axis=1), 1.0)
+    centre = np.array([11.5, 18.5, 20.96])
+    clear = np.zeros((3, 10))
+    clear[0, 4], clear[1, 1] = 1.0, 1.0  # L5, L2
+    tie = clear.copy()
+    tie[2, :2] = 0.5  # G#3: L1 or L2
+    out = decode(tie, notes, centre, np.ones(3, bool), prior_weight=0.5)
+    assert out[2, 0] > 0.6  # the thumb
+    sure = clear.copy()
+    sure[2, :2] = [0.002, 0.998]  # the picture says the index, clearly
+    out = decode(sure, notes, centre, np.ones(3, bool), prior_weight=0.5)
+    assert out[2, 1] > 0.9
+    np.testing.assert_allclose(decode(tie, notes, centre, np.ones(3, bool), prior_weight=0.0),
+                               decode(tie, notes, centre, np.ones(3, bool)))
+
+
+@pytest.mark.parametrize("name", ["fuer elise", "broken chords, thumb on black"])
+def test_the_thumb_drawn_under_the_index_fails_the_old_default_not_the_new(name):
+    # the real failure of Fuer Elise's left hand drawn into a hard case: the index's tip where the
+    # thumb presses, the thumb's under the index
+    kb, lm, notes, truth, fps, offset = hard_landmarks(name)
+    bad = thumb_under_index(lm, kb, truth["onset_s"].to_numpy() + offset, truth["hand"].to_numpy(),
+                            truth["finger"].to_numpy(), "L", fps)
+    clean = scored(lm, kb, fps, notes, offset, truth, AssignParams())
+    assert clean["accuracy"] >= 0.98
+    before = scored(bad, kb, fps, notes, offset, truth, BEFORE)
+    assert before["wrong_sure"] >= 3 and before["accuracy"] < 0.9  # read as the index, sure
+    after = scored(bad, kb, fps, notes, offset, truth, AssignParams())
+    assert after["accuracy"] >= 0.98 and after["wrong_sure"] == 0
+
+
+# -- the real Fuer Elise (../shared/data/pianoray-furelise), no hint ---------------------------------
+
+@pytest.fixture(scope="module")
+def fuer_elise(shared_data, tmp_path_factory):
+    """`apfd extract` on the real Fuer Elise without an offset, once for the module."""
+    from apfd.contract import read_video_meta
+    from apfd.pipeline.params import VideoInputs
+    from apfd.pipeline.run import extract_video
+
+    src = shared_data / "pianoray-furelise"
+    out = tmp_path_factory.mktemp("furelise")
+    extract_video(VideoInputs.of(src / "video.mp4", src / "midi.mid", video_id="pianoray-furelise"), out)
+    pred = load_fingering(out / "notes.parquet")
+    return outcome(pred, load_fingering(src / "fingering.jsonl")), read_video_meta(out / "video.json")
+
+
+@pytest.mark.slow
+@pytest.mark.shared
+def test_fuer_elise_offset_within_a_frame(fuer_elise):
+    _, meta = fuer_elise
+    assert abs(meta.midi_to_video_offset_s - (-15.982)) <= 1 / 30
+
+
+@pytest.mark.slow
+@pytest.mark.shared
+def test_fuer_elise_no_wrong_note_is_sure(fuer_elise):
+    r, _ = fuer_elise
+    assert r["wrong_sure"] == 0, r
+
+
+@pytest.mark.slow
+@pytest.mark.shared
+@pytest.mark.xfail(strict=True, reason="issue 29 not reached: 5 of 184 notes wrong (accuracy 0.973, the target "
+                   "0.98), the left index on E3 read as the thumb and the right hand's E5-D#5 read a finger low")
+def test_fuer_elise_accuracy(fuer_elise):
+    r, _ = fuer_elise
+    assert r["accuracy"] >= 0.98, r
+
+
+@pytest.mark.slow
+@pytest.mark.shared
+@pytest.mark.xfail(strict=True, reason="issue 29 not reached: the 5 wrong notes keep confidences 0.7-0.9, so "
+                   "precision at c > 0.5 is 0.973 (the target 0.99)")
+def test_fuer_elise_precision_when_fairly_sure(fuer_elise):
+    r, _ = fuer_elise
+    assert r["precision_05"] >= 0.99 and r["recall_05"] >= 0.90, r
