@@ -53,6 +53,10 @@ VARIANTS = {
     "default + one finger per chord note": AssignParams(mode="improved", chord_exclusive=True),
     "default, point 1/4 of the way tip -> DIP": AssignParams(mode="improved", dip_blend=0.25),
     "default, point halfway tip -> DIP": AssignParams(mode="improved", dip_blend=0.5),
+    "default before issue 29 (no prior, no thumb / index swap)": AssignParams(prior_weight=0.0, swap_max=0.0),
+    "default without the thumb / index swap": AssignParams(swap_max=0.0),
+    "default without the musical prior": AssignParams(prior_weight=0.0),
+    "default, prior weight 1": AssignParams(prior_weight=1.0),
 }
 
 
@@ -74,15 +78,20 @@ def tracked(video: Path, midi: Path, track_file: Path, offset: float, tracker: T
     return info, notes, kb, HandTrack.load(track_file)
 
 
-def bach(tracker: TrackerParams):
-    """The real Bach video (when ../shared is present): hand-checked fingering, hand-set offset."""
-    src = settings().shared_data_dir / "pianoray-bach"
+def real(folder: str, offset: float, tracker: TrackerParams, cache: str):
+    """A real video of ../shared/data (when present): hand-checked fingering, hand-set offset."""
+    src = settings().shared_data_dir / folder
     if not (src / "video.mp4").is_file():
         return None
-    d = ROOT / "data" / "variants" / "bach"
+    d = ROOT / "data" / "variants" / cache
     d.mkdir(parents=True, exist_ok=True)
-    return (*tracked(src / "video.mp4", src / "midi.mid", track_file(d, tracker), -6.089, tracker), -6.089,
+    return (*tracked(src / "video.mp4", src / "midi.mid", track_file(d, tracker), offset, tracker), offset,
             load_fingering(src / "fingering.jsonl"))
+
+
+#: the real videos: column name -> (folder in ../shared/data, hand-set offset, cache folder)
+REAL = {"Bach (real, 193 checked)": ("pianoray-bach", -6.089, "bach"),
+        "Fuer Elise (real, 184 checked)": ("pianoray-furelise", -15.982, "pianoray-furelise")}
 
 
 def assign(name, info, notes, kb, track, offset, params):
@@ -96,9 +105,10 @@ def main(seconds: float = 20.0, tracker: TrackerParams = TrackerParams()) -> Non
     for name in SUITE:
         d, info, notes, kb, track, offset = prepared(name, seconds, tracker)
         cases.append((name, info, notes, kb, track, offset, load_fingering(d / "truth.parquet")))
-    real = bach(tracker)
-    if real is not None:
-        cases.append(("Bach (real, 193 checked)", *real))
+    for column, (folder, offset, cache) in REAL.items():
+        video = real(folder, offset, tracker, cache)
+        if video is not None:
+            cases.append((column, *video))
     calibration: dict[float, dict[str, tuple[float, float, float]]] = {}
     for name, info, notes, kb, track, offset, truth in cases:
         for variant, params in VARIANTS.items():

@@ -2,7 +2,7 @@
 
 Every (``prior_weight``, ``swap_max``) of a grid is scored on every video: the real Bach and Fuer
 Elise (hand-checked fingering, hand-set offsets; keyboard and hands found once and saved in
-data/variants/), the hard synthetic suite through the video (``scripts/hard_suite.py``'s cases,
+data/variants/, as scripts/assignment_variants.py does), the hard synthetic suite through the video (``scripts/hard_suite.py``'s cases,
 rendered into data/hard/ on first use) and two hard cases on their drawn landmarks with the
 landmark model's real failure drawn in (``apfd.synth.pose_faults.thumb_under_index``). For each
 video left out, the setting with the best mean accuracy on the others (then fewer wrong notes with
@@ -22,21 +22,17 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from assignment_variants import tracked  # noqa: E402
+from assignment_variants import REAL, real  # noqa: E402
 from hard_suite import load_case, metrics  # noqa: E402
 
 from apfd.assignment.assigner import AssignParams, FingerAssigner, notes_table  # noqa: E402
-from apfd.assignment.evaluate import load_fingering  # noqa: E402
-from apfd.config import settings  # noqa: E402
 from apfd.hands.params import TrackerParams  # noqa: E402
 from apfd.synth.pose_faults import thumb_under_index  # noqa: E402
-from apfd.synth.suite import HARD_SUITE, hard_landmarks, track_file  # noqa: E402
+from apfd.synth.suite import HARD_SUITE, hard_landmarks  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 WEIGHTS = (0.0, 0.25, 0.5, 1.0, 2.0)
 SWAPS = (0.0, 0.5, 0.8, 1.0)
-#: real videos: folder under ../shared/data, hand-set offset (meta.json of each)
-REAL = {"Bach (real)": ("pianoray-bach", -6.089), "Fuer Elise (real)": ("pianoray-furelise", -15.982)}
 FAULTED = ("fuer elise", "broken chords, thumb on black")
 
 
@@ -44,15 +40,13 @@ def videos() -> dict:
     """name -> (landmarks, keyboard, fps, notes, offset, truth)."""
     out = {}
     tracker = TrackerParams()
-    for name, (folder, offset) in REAL.items():
-        src = settings().shared_data_dir / folder
-        if not (src / "video.mp4").is_file():
-            print(f"{name}: {src} absent, left out", file=sys.stderr)
+    for name, (folder, offset, cache) in REAL.items():
+        video = real(folder, offset, tracker, cache)
+        if video is None:
+            print(f"{name}: ../shared/data/{folder} absent, left out", file=sys.stderr)
             continue
-        d = ROOT / "data" / "variants" / folder
-        d.mkdir(parents=True, exist_ok=True)
-        info, notes, kb, track = tracked(src / "video.mp4", src / "midi.mid", track_file(d, tracker), offset, tracker)
-        out[name] = (track.landmarks, kb, info.fps, notes, offset, load_fingering(src / "fingering.jsonl"))
+        info, notes, kb, track, offset, truth = video
+        out[name] = (track.landmarks, kb, info.fps, notes, offset, truth)
     for name in HARD_SUITE:
         info, notes, kb, track, offset, truth = load_case(name, tracker)
         out[f"hard: {name}"] = (track.landmarks, kb, info.fps, notes, offset, truth)

@@ -11,7 +11,7 @@ from apfd.assignment.evaluate import evaluate, load_fingering, match
 from apfd.assignment.features import thumb_crossing
 from apfd.assignment.prior import hand_prior
 from apfd.midi import Notes
-from apfd.synth.pose_faults import thumb_under_index
+from apfd.synth.pose_faults import finger_shift, thumb_under_index
 from apfd.synth.suite import hard_landmarks
 
 #: the default before issue 29: no prior, no swap
@@ -77,6 +77,30 @@ def test_the_thumb_drawn_under_the_index_fails_the_old_default_not_the_new(name)
     assert before["wrong_sure"] >= 3 and before["accuracy"] < 0.9  # read as the index, sure
     after = scored(bad, kb, fps, notes, offset, truth, AssignParams())
     assert after["accuracy"] >= 0.98 and after["wrong_sure"] == 0
+
+
+def _shifted_passage():
+    """The hard "fuer elise" case with the right hand one finger off through its second E5-D#5
+    figure (E5 D#5 E5 D#5 E5 B4 D5 C5 A4, 8.76-10.36 s of video)."""
+    kb, lm, notes, truth, fps, offset = hard_landmarks("fuer elise")
+    video_onsets = truth["onset_s"].to_numpy() + offset
+    passage = (video_onsets > 8.7) & (video_onsets < 10.4) & (truth["hand"].to_numpy() == "R")
+    assert passage.sum() == 9
+    bad = finger_shift(lm, int(round(8.66 * fps)), int(round(10.46 * fps)), "R")
+    return bad, kb, fps, notes, offset, truth
+
+
+def test_a_passage_one_finger_off_is_read_one_finger_off():
+    # the second real take's failure, reproduced: the shifted passage is read a finger high, sure
+    r = scored(*_shifted_passage(), BEFORE)
+    assert r["wrong"] >= 5 and r["wrong_sure"] >= 2
+
+
+@pytest.mark.xfail(strict=True, reason="issue 29 part 3 not built: no calibration within the video follows "
+                   "a passage's shift (the default still reads 5 of the 9 notes a finger high, 2 with c > 0.9)")
+def test_a_passage_one_finger_off_is_not_read_sure():
+    r = scored(*_shifted_passage(), AssignParams())
+    assert r["wrong_sure"] == 0 and r["accuracy"] >= 0.95
 
 
 # -- the real Fuer Elise (../shared/data/pianoray-furelise), no hint ---------------------------------
