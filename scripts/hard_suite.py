@@ -40,7 +40,7 @@ MODES = {
     "default without hand cues": AssignParams(hand_cues=False),
     "default without part 3's evidence": AssignParams(robust_weight=0.0, jitter_scale=0.0, disorder_scale=0.0,
                                                       output_depth_sigma=None),
-    "default before issue 29": AssignParams(prior_weight=0.0, swap_max=0.0),
+    "default before issue 29": AssignParams(prior_weight=0.0, swap_max=0.0, dip_blend=0.0),
     "default": AssignParams(),
 }
 

@@ -1,13 +1,15 @@
-"""Issue 29: the musical prior's weight and the thumb / index swap, chosen leave-one-video-out.
+"""Issue 29: the musical prior's weight, the thumb / index swap and the finger's point, chosen
+leave-one-video-out.
 
-Every (``prior_weight``, ``swap_max``) of a grid is scored on every video: the real Bach and Fuer
-Elise (hand-checked fingering, hand-set offsets; keyboard and hands found once and saved in
-data/variants/, as scripts/assignment_variants.py does), the hard synthetic suite through the video (``scripts/hard_suite.py``'s cases,
-rendered into data/hard/ on first use) and two hard cases on their drawn landmarks with the
-landmark model's real failure drawn in (``apfd.synth.pose_faults.thumb_under_index``). For each
-video left out, the setting with the best mean accuracy on the others (then fewer wrong notes with
-confidence >= 0.9, then the lower mean ECE, then the smaller weight) is chosen and the left-out
-video's figures at that setting reported. Prints Markdown tables; writes data/prior_weight.json.
+Every (``prior_weight``, ``swap_max``, ``dip_blend``) of a grid is scored on every video: the real
+Bach and Fuer Elise (hand-checked fingering, hand-set offsets; keyboard and hands found once and
+saved in data/variants/, as scripts/assignment_variants.py does), the hard synthetic suite through
+the video (``scripts/hard_suite.py``'s cases, rendered into data/hard/ on first use) and two hard
+cases on their drawn landmarks with the landmark model's real failure drawn in
+(``apfd.synth.pose_faults.thumb_under_index``). For each video left out, the setting with the best
+mean accuracy on the others (then fewer wrong notes with confidence >= 0.9, then the lower mean
+ECE, then the smaller values) is chosen and the left-out video's figures at that setting reported.
+Prints Markdown tables; writes data/prior_weight.json.
 
     .venv/bin/python scripts/prior_weight.py
 """
@@ -32,7 +34,8 @@ from apfd.synth.suite import HARD_SUITE, hard_landmarks  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 WEIGHTS = (0.0, 0.25, 0.5, 1.0, 2.0)
-SWAPS = (0.0, 0.5, 0.8, 1.0)
+SWAPS = (0.0, 0.5, 1.0)
+DIPS = (0.0, 0.25, 0.5)  # the finger's point: 0 the tip, 0.5 halfway to the joint below it
 FAULTED = ("fuer elise", "broken chords, thumb on black")
 
 
@@ -64,40 +67,41 @@ def score(video, params: AssignParams) -> dict:
     return metrics(notes_table("x", notes, offset, probs, n_frames, status), truth)
 
 
-def choose(results: dict, names: list[str]) -> tuple[float, float]:
+def choose(results: dict, names: list[str]) -> tuple[float, float, float]:
     def key(setting):
         rows = [results[n][setting] for n in names]
         return (-np.mean([r["accuracy"] for r in rows]), sum(r["wrong_sure"] for r in rows),
-                np.mean([r["ece"] for r in rows]), setting[0], setting[1])
+                np.mean([r["ece"] for r in rows]), *setting)
     return min(next(iter(results.values())), key=key)
 
 
 def main() -> None:
     vids = videos()
-    grid = list(itertools.product(WEIGHTS, SWAPS))
-    results = {name: {s: score(v, AssignParams(prior_weight=s[0], swap_max=s[1])) for s in grid}
+    grid = list(itertools.product(WEIGHTS, SWAPS, DIPS))
+    results = {name: {s: score(v, AssignParams(prior_weight=s[0], swap_max=s[1], dip_blend=s[2])) for s in grid}
                for name, v in vids.items()}
     names = list(vids)
     cell = "{accuracy:.3f} / {precision_05:.3f} / {recall_05:.3f} / {wrong_sure} / {ece:.3f}"
     print("accuracy / precision at c>0.5 / recall at c>0.5 / wrong with c>=0.9 (notes) / ECE\n")
-    print("| prior_weight, swap_max | " + " | ".join(names) + " | mean accuracy |")
+    print("| prior_weight, swap_max, dip_blend | " + " | ".join(names) + " | mean accuracy |")
     print("|---|" + "---|" * (len(names) + 1))
     for s in grid:
-        print(f"| {s[0]:g}, {s[1]:g} | " + " | ".join(cell.format(**results[n][s]) for n in names)
+        print(f"| {s[0]:g}, {s[1]:g}, {s[2]:g} | " + " | ".join(cell.format(**results[n][s]) for n in names)
               + f" | {np.mean([results[n][s]['accuracy'] for n in names]):.3f} |")
     print("\nLeave one video out: the setting chosen on the others, and the left-out video at it\n")
-    print("| left out | chosen (prior_weight, swap_max) | left out at the choice | left out at (0, 0) |")
+    print("| left out | chosen (prior_weight, swap_max, dip_blend) | left out at the choice | left out at (0, 0, 0) |")
     print("|---|---|---|---|")
     loo = {}
     for n in names:
         s = choose(results, [m for m in names if m != n])
         loo[n] = s
-        print(f"| {n} | {s[0]:g}, {s[1]:g} | {cell.format(**results[n][s])} | {cell.format(**results[n][(0.0, 0.0)])} |")
+        print(f"| {n} | {s[0]:g}, {s[1]:g}, {s[2]:g} | {cell.format(**results[n][s])} | "
+              f"{cell.format(**results[n][(0.0, 0.0, 0.0)])} |")
     s = choose(results, names)
-    print(f"\nchosen on all videos: prior_weight {s[0]:g}, swap_max {s[1]:g}")
+    print(f"\nchosen on all videos: prior_weight {s[0]:g}, swap_max {s[1]:g}, dip_blend {s[2]:g}")
     (ROOT / "data").mkdir(exist_ok=True)
     (ROOT / "data" / "prior_weight.json").write_text(json.dumps(
-        {"results": {n: {f"{k[0]},{k[1]}": v for k, v in r.items()} for n, r in results.items()},
+        {"results": {n: {",".join(f"{x:g}" for x in k): v for k, v in r.items()} for n, r in results.items()},
          "leave_one_out": {n: list(v) for n, v in loo.items()}, "all": list(s)}, indent=2))
 
 

@@ -7,6 +7,7 @@ import pytest
 
 from apfd.assignment.assigner import AssignParams, FingerAssigner, notes_table
 from apfd.assignment.decode import decode
+from apfd.assignment.doubts import unsure_notes
 from apfd.assignment.evaluate import evaluate, load_fingering, match
 from apfd.assignment.features import thumb_crossing
 from apfd.assignment.prior import hand_prior
@@ -14,8 +15,8 @@ from apfd.midi import Notes
 from apfd.synth.pose_faults import finger_shift, thumb_under_index
 from apfd.synth.suite import hard_landmarks
 
-#: the default before issue 29: no prior, no swap
-BEFORE = AssignParams(prior_weight=0.0, swap_max=0.0)
+#: the default before issue 29: no prior, no swap, the fingertip itself
+BEFORE = AssignParams(prior_weight=0.0, swap_max=0.0, dip_blend=0.0)
 
 
 def scored(lm, kb, fps, notes, offset, truth, params: AssignParams) -> dict:
@@ -31,7 +32,8 @@ def outcome(pred: pl.DataFrame, truth: pl.DataFrame) -> dict:
     conf = m["confidence_pred"].fill_null(-1.0).to_numpy()
     at = {t["threshold"]: t for t in r["table"]}
     return {"accuracy": r["accuracy"], "wrong": int(wrong.sum()), "wrong_sure": int((wrong & (conf > 0.9)).sum()),
-            "precision_05": at[0.5]["precision"], "recall_05": at[0.5]["recall"]}
+            "precision_05": at[0.5]["precision"], "recall_05": at[0.5]["recall"],
+            "wrong_rows": sorted(int(i) for i in m["pred_row"].to_numpy()[wrong])}
 
 
 def test_thumb_crossing_is_measured_on_each_hand_s_own_side():
@@ -40,6 +42,25 @@ def test_thumb_crossing_is_measured_on_each_hand_s_own_side():
     x[0, 5:] = [30.0, 31.0, 32.0, 33.0, 34.0]  # right hand as it should be
     x[1, 5:] = [31.6, 31.0, 32.0, 33.0, 34.0]  # right thumb 0.6 past its index (higher); left unseen
     np.testing.assert_allclose(thumb_crossing(x), [[1.0, 0.0], [0.0, 0.6]])
+
+
+def test_unsure_notes_say_why():
+    n = 3
+    evidence = np.zeros((n, 10))
+    evidence[0, 5:7] = [0.55, 0.45]  # R1 / R2: a close call
+    evidence[1, 6] = 1.0
+    evidence[2, 7] = 1.0
+    probs = evidence.copy()
+    probs[1, 6:8] = [0.7, 0.3]  # the decode made it unsure
+    ll = np.log(np.maximum(np.repeat(evidence[:, None, :], 2, axis=1), 1e-9))
+    ll[1, 1] = np.log(np.maximum(np.roll(evidence[1], 1), 1e-9))  # its second frame points at R3
+    crossed = np.zeros((n, 2, 2), bool)
+    crossed[0, 1, 1] = True  # the right thumb past the index in note 0's second frame
+    prior = np.full((n, 5), 0.2)
+    prior[1] = [0.1, 0.1, 0.6, 0.1, 0.1]  # the prior would play note 1 with R3
+    out = unsure_notes(evidence, probs, np.ones(n, bool), ll, np.ones((n, 2), bool), crossed, prior)
+    assert out == [{"note_index": 0, "confidence": 0.55, "reasons": ["close_call", "thumb_index_swap"]},
+                   {"note_index": 1, "confidence": 0.7, "reasons": ["prior_disagrees", "frames_disagree"]}]
 
 
 def test_the_prior_breaks_a_tie_but_never_overrules_clear_evidence():
@@ -94,10 +115,11 @@ def test_a_passage_one_finger_off_is_read_one_finger_off():
     # the second real take's failure, reproduced: the shifted passage is read a finger high, sure
     r = scored(*_shifted_passage(), BEFORE)
     assert r["wrong"] >= 5 and r["wrong_sure"] >= 2
+    assert scored(*_shifted_passage(), AssignParams())["wrong_sure"] >= 1  # and still today
 
 
 @pytest.mark.xfail(strict=True, reason="issue 29 part 3 not built: no calibration within the video follows "
-                   "a passage's shift (the default still reads 5 of the 9 notes a finger high, 2 with c > 0.9)")
+                   "a passage's shift (the default still reads 4 of the 9 notes a finger high, 1 with c > 0.9)")
 def test_a_passage_one_finger_off_is_not_read_sure():
     r = scored(*_shifted_passage(), AssignParams())
     assert r["wrong_sure"] == 0 and r["accuracy"] >= 0.95
@@ -121,6 +143,14 @@ def fuer_elise(shared_data, tmp_path_factory):
 
 @pytest.mark.slow
 @pytest.mark.shared
+def test_fuer_elise_every_wrong_note_is_listed_unsure_with_a_reason(fuer_elise):
+    r, meta = fuer_elise
+    unsure = {u["note_index"]: u["reasons"] for u in meta.model_extra["assignment"]["unsure"]}
+    assert r["wrong_rows"] and all(unsure.get(i) for i in r["wrong_rows"]), (r["wrong_rows"], unsure)
+
+
+@pytest.mark.slow
+@pytest.mark.shared
 def test_fuer_elise_offset_within_a_frame(fuer_elise):
     _, meta = fuer_elise
     assert abs(meta.midi_to_video_offset_s - (-15.982)) <= 1 / 30
@@ -135,8 +165,6 @@ def test_fuer_elise_no_wrong_note_is_sure(fuer_elise):
 
 @pytest.mark.slow
 @pytest.mark.shared
-@pytest.mark.xfail(strict=True, reason="issue 29 not reached: 5 of 184 notes wrong (accuracy 0.973, the target "
-                   "0.98), the left index on E3 read as the thumb and the right hand's E5-D#5 read a finger low")
 def test_fuer_elise_accuracy(fuer_elise):
     r, _ = fuer_elise
     assert r["accuracy"] >= 0.98, r
@@ -144,8 +172,8 @@ def test_fuer_elise_accuracy(fuer_elise):
 
 @pytest.mark.slow
 @pytest.mark.shared
-@pytest.mark.xfail(strict=True, reason="issue 29 not reached: the 5 wrong notes keep confidences 0.7-0.9, so "
-                   "precision at c > 0.5 is 0.973 (the target 0.99)")
+@pytest.mark.xfail(strict=True, reason="issue 29 not reached: the 2 wrong notes (E3, the left index read as the "
+                   "thumb) keep confidences 0.56 and 0.80, so precision at c > 0.5 is 0.989 (the target 0.99)")
 def test_fuer_elise_precision_when_fairly_sure(fuer_elise):
     r, _ = fuer_elise
     assert r["precision_05"] >= 0.99 and r["recall_05"] >= 0.90, r

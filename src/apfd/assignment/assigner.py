@@ -33,6 +33,7 @@ from apfd.midi import Notes
 from apfd.assignment.calibration import TipCalibration
 from apfd.assignment.calibration import estimate as estimate_calibration
 from apfd.assignment.decode import decode
+from apfd.assignment.doubts import unsure_notes
 from apfd.assignment.features import (finger_extension, hand_disorder, narrow_parts, near_weights, relabel_hands,
                                       thumb_crossing, tip_jitter)
 
@@ -44,6 +45,7 @@ CALIBRATION_SCALE = 0.35
 ROBUST_WEIGHT = 0.0003  # AssignParams.robust_weight in improved mode
 PRIOR_WEIGHT = 0.5  # AssignParams.prior_weight in improved mode (with the sequence decode)
 SWAP_MAX = 1.0  # AssignParams.swap_max in improved mode
+DIP_BLEND = 0.5  # AssignParams.dip_blend in improved mode
 
 
 @dataclass(frozen=True)
@@ -66,7 +68,9 @@ class AssignParams:
     #: the output distributions' sigma, as a share of sigma (a temperature; the offset search
     #: keeps sigma): paper 1.0; improved 0.35, fitted on the synthetic suite (docs/assignment.md)
     calibration_scale: float | None = None
-    dip_blend: float = 0.0  # the finger's point: (1 - b) * tip + b * DIP joint
+    #: the finger's point: (1 - b) * tip + b * DIP joint; improved mode 0.5 (issue 29: the landmark
+    #: model's tip is the nail's end, the pad that presses lies behind it; chosen leave-one-video-out)
+    dip_blend: float | None = None
     chord_exclusive: bool = False  # notes struck together use different fingers (exact marginals)
     chord_window_s: float = 0.03  # onsets this close (MIDI time) form one chord
     #: issue 20 (docs/assignment.md, "Sequence decode"): per-hand joint decode over the notes
@@ -127,6 +131,8 @@ class AssignParams:
             object.__setattr__(self, "calibration_scale", CALIBRATION_SCALE if improved else 1.0)
         if self.robust_weight is None:
             object.__setattr__(self, "robust_weight", ROBUST_WEIGHT if improved else 0.0)
+        if self.dip_blend is None:
+            object.__setattr__(self, "dip_blend", DIP_BLEND if improved else 0.0)
         if self.prior_weight is None:
             object.__setattr__(self, "prior_weight", PRIOR_WEIGHT if improved and self.sequence else 0.0)
         if self.swap_max is None:
@@ -135,10 +141,12 @@ class AssignParams:
 
 def fingertips(landmarks: np.ndarray, dip_blend: float = 0.0) -> np.ndarray:
     """[n_frames, 2, 21, >=2] hand landmarks -> [n_frames, 10, 2] finger points (L1..L5, R1..R5):
-    the tips, or with ``dip_blend`` > 0 a point between each tip and the joint below it."""
+    the tips, or with ``dip_blend`` > 0 a point between each tip and the joint below it (the tip
+    where that joint is missing)."""
     tips = landmarks[:, :, list(TIP_INDEX), :2].astype(np.float64)
     if dip_blend:
-        tips = (1 - dip_blend) * tips + dip_blend * landmarks[:, :, list(DIP_INDEX), :2]
+        dip = landmarks[:, :, list(DIP_INDEX), :2].astype(np.float64)
+        tips = np.where(np.isfinite(dip), (1 - dip_blend) * tips + dip_blend * dip, tips)
     return tips.reshape(len(landmarks), N_FINGERS, 2)
 
 
@@ -197,6 +205,8 @@ class FingerAssigner:
         self.tip_x = rect[..., 0] if params.rectified else tips[..., 0]
         #: the per-video tip calibration of the last ``distributions`` call (None: not estimated)
         self.calibration: TipCalibration | None = None
+        #: the unsure notes of the last ``distributions`` call and why (``doubts``; None: no decode)
+        self.unsure: list[dict] | None = None
         #: [n_frames, 10] each finger's extension (tip to its base joint, image px) as a share of
         #: its median over the video (NaN where unseen): a tucked finger is well below 1
         self.extension = finger_extension(landmarks)
@@ -262,8 +272,11 @@ class FingerAssigner:
                 ll = self.evidence(targets, frames, scale, self.calibration.dx, narrow)
                 probs, n_frames, status = self._mixture(notes, targets, frames, valid, ll, exclusive=False)
         if p.sequence:
-            probs[ok] = decode(np.where(ok[:, None], probs, 0.0), notes, targets.centre, ok, p.chord_window_s,
-                               prior_weight=p.prior_weight)[ok]
+            evidence, prior = np.where(ok[:, None], probs, 0.0), np.full((len(probs), 5), np.nan)
+            probs[ok] = decode(evidence, notes, targets.centre, ok, p.chord_window_s, prior_weight=p.prior_weight,
+                               prior_out=prior)[ok]
+            crossed = self.crossing[frames] > p.swap_from if p.swap_max > 0 else None
+            self.unsure = unsure_notes(evidence, probs, ok, ll, valid, crossed, prior)
         elif p.chord_exclusive:
             probs = exclusive_marginals(probs, chords(notes.onset, ok, p.chord_window_s))
         return probs, n_frames, status

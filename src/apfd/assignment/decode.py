@@ -102,11 +102,13 @@ def _lse(a: np.ndarray, axis: int) -> np.ndarray:
 
 
 def decode(probs: np.ndarray, notes: Notes, centre: np.ndarray, ok: np.ndarray,
-           chord_window_s: float = 0.03, floor: float = 1e-4, prior_weight: float = 0.0) -> np.ndarray:
+           chord_window_s: float = 0.03, floor: float = 1e-4, prior_weight: float = 0.0,
+           prior_out: np.ndarray | None = None) -> np.ndarray:
     """Per-note distributions [n, 10] after the per-hand chain decode (rows not ``ok`` unchanged).
 
     ``prior_weight`` > 0: the chain is the fingering model's (``apfd.assignment.prior``), its
-    log-scores times the weight added to the evidence and to the transitions above."""
+    log-scores times the weight added to the evidence and to the transitions above; ``prior_out``
+    [n, 5], when given, receives the model's own marginals over each note's hand."""
     out = probs.copy()
     hand_p = np.stack([np.nansum(probs[:, :5], axis=1), np.nansum(probs[:, 5:], axis=1)], axis=1)
     hand_of = np.argmax(hand_p, axis=1)
@@ -124,6 +126,10 @@ def decode(probs: np.ndarray, notes: Notes, centre: np.ndarray, ok: np.ndarray,
             emission = emission + prior_weight * prior.emit
             emission[0] += prior_weight * prior.init
             trans = [t + prior_weight * prior.trans[i + 1] for i, t in enumerate(trans)]
+            if prior_out is not None:
+                first = prior.emit.copy()
+                first[0] += prior.init
+                prior_out[idx] = forward_backward(first, list(prior.trans[1:]))
         marg = forward_backward(emission, trans)
         out[idx, 5 * h:5 * h + 5] = marg * hand_p[idx, h][:, None]
     return out

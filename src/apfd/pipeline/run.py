@@ -103,7 +103,8 @@ def describe_video(values: dict[str, Any], params: PipelineParams, models: dict[
         models=models,
         timings_s={k: round(v, 3) for k, v in timings.items()},
         hands=hands_summary(values["track"], params.frame_step),
-        assignment={**dataclasses.asdict(params.assign), "calibration": result.calibration},
+        assignment={**dataclasses.asdict(params.assign), "calibration": result.calibration,
+                    "unsure": result.unsure},
         source_video=str(Path(values["video"]).resolve()),  # so `apfd overlay DIR` / `review DIR` find it
     )
 

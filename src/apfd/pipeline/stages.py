@@ -60,6 +60,8 @@ class Assignment:
     mean_log_confidence: float
     #: the per-video fingertip -> contact calibration (``TipCalibration.to_json``), None if not estimated
     calibration: dict | None = None
+    #: the unsure notes and why (``apfd.assignment.doubts``), None without the sequence decode
+    unsure: list[dict] | None = None
 
 
 def read_inputs(video: Path, midi: Path) -> tuple[VideoInfo, Notes]:
@@ -227,7 +229,7 @@ def assign_fingers(video_id: str, notes: Notes, assigner: FingerAssigner,
     conf = np.array([np.nan if c is None else c for c in table.column("confidence").to_pylist()], dtype=np.float64)
     pc, mlc = piece_confidence(conf)
     calibration = assigner.calibration.to_json() if assigner.calibration is not None else None
-    return Assignment(table, pc, mlc, calibration)
+    return Assignment(table, pc, mlc, calibration, assigner.unsure)
 
 
 #: The pipeline. Values available before the first stage: the fields of ``VideoInputs``

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from apfd.hands.topology import TIPS
+from apfd.hands.topology import FINGER_JOINTS, TIPS
 from apfd.keyboard.geometry import KeyboardGeometry
 
 #: how far past the index's tip the thumb's is drawn (white keys, toward the little finger)
@@ -38,17 +38,16 @@ def thumb_under_index(landmarks: np.ndarray, keyboard: KeyboardGeometry, video_o
 
 
 def finger_shift(landmarks: np.ndarray, start_frame: int, end_frame: int, hand: str) -> np.ndarray:
-    """``landmarks`` with ``hand``'s fingertips one finger off from ``start_frame`` to ``end_frame``
-    (exclusive): each finger's tip drawn where the finger on its thumb side is (the middle finger's
-    on the index, ...), the thumb's one finger spacing further out - the second real take's right
-    hand through a whole passage, a consistent shift no per-video calibration sees."""
+    """``landmarks`` with ``hand``'s fingers one finger off from ``start_frame`` to ``end_frame``
+    (exclusive): each finger's joints drawn where the finger on its thumb side is (the middle
+    finger's on the index, ...), the thumb's one finger spacing further out - the second real take's
+    right hand through a whole passage, a consistent shift no per-video calibration sees."""
     out = np.array(landmarks, dtype=np.float64, copy=True)
     h = 0 if hand == "L" else 1
-    tips = list(TIPS)
     span = slice(max(start_frame, 0), min(end_frame, len(out)))
-    true = out[span, h][:, tips, :2].copy()  # [f, 5, 2]
-    out[span, h, tips[1]:tips[1] + 1, :2] = true[:, 0:1]
-    for k in range(2, 5):
-        out[span, h, tips[k], :2] = true[:, k - 1]
-    out[span, h, tips[0], :2] = true[:, 0] + (true[:, 0] - true[:, 1])
+    chains = [list(j) for j in FINGER_JOINTS]  # base to tip, four joints per finger
+    true = [out[span, h][:, c, :2].copy() for c in chains]
+    for k in range(1, 5):
+        out[span, h, chains[k], :2] = true[k - 1]
+    out[span, h, chains[0], :2] = true[0] + (true[0] - true[1])
     return out
