@@ -63,6 +63,15 @@ def test_unsure_notes_say_why():
                    {"note_index": 1, "confidence": 0.7, "reasons": ["prior_disagrees", "frames_disagree"]}]
 
 
+def test_the_offset_search_scores_the_tips_not_the_blended_point():
+    # the point halfway to the joint below the tip reaches the key later: it pulled Bach's offset late
+    kb, lm, notes, truth, fps, offset = hard_landmarks("fuer elise")
+    blended, tip = FingerAssigner(lm, kb, fps, AssignParams()), FingerAssigner(lm, kb, fps, AssignParams(dip_blend=0.0))
+    assert blended.params.dip_blend == 0.5 and not np.allclose(blended.tip_x, tip.tip_x, equal_nan=True)
+    np.testing.assert_allclose(blended.search_x, tip.tip_x)
+    assert blended.fit(notes, offset) == tip.fit(notes, offset)
+
+
 def test_the_prior_breaks_a_tie_but_never_overrules_clear_evidence():
     # the left hand's broken chord E2-E3-G#3 played 5-2-1: the model's chain knows the top note's thumb
     notes = Notes.from_arrays([0.0, 0.15, 0.3], [0.14, 0.29, 0.6], [40, 52, 56], [80, 80, 80])
@@ -173,7 +182,7 @@ def test_fuer_elise_accuracy(fuer_elise):
 @pytest.mark.slow
 @pytest.mark.shared
 @pytest.mark.xfail(strict=True, reason="issue 29 not reached: the 2 wrong notes (E3, the left index read as the "
-                   "thumb) keep confidences 0.56 and 0.80, so precision at c > 0.5 is 0.989 (the target 0.99)")
+                   "thumb) keep confidences of about 0.55 and 0.8, so precision at c > 0.5 is 0.989 (the target 0.99)")
 def test_fuer_elise_precision_when_fairly_sure(fuer_elise):
     r, _ = fuer_elise
     assert r["precision_05"] >= 0.99 and r["recall_05"] >= 0.90, r

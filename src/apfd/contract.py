@@ -85,7 +85,12 @@ class KeyboardInfo(BaseModel):
 
 
 class VideoMeta(BaseModel):
-    """Schema of ``video.json``."""
+    """Schema of ``video.json``.
+
+    Beyond the declared fields (``extra="allow"``) it carries ``assignment``: the ``AssignParams``
+    of the run, ``calibration`` (``TipCalibration.to_json``) and ``unsure`` (issue 29), a list of
+    ``{note_index, confidence, reasons}`` for the measured notes with confidence <= 0.9, reasons
+    from ``apfd.assignment.doubts.REASONS`` (null without the sequence decode)."""
 
     model_config = ConfigDict(extra="allow")
     video_id: str

@@ -203,6 +203,13 @@ class FingerAssigner:
         rect = keyboard.to_rectified(tips)
         self.tip_y = rect[..., 1]
         self.tip_x = rect[..., 0] if params.rectified else tips[..., 0]
+        #: the offset search's (``fit``) fingertips: the tips themselves (the point ``dip_blend`` moves
+        #: reaches the key later than the tip: it pulled Bach's searched offset 40 ms late)
+        self.search_x, self.search_y = self.tip_x, self.tip_y
+        if params.dip_blend:
+            raw = fingertips(landmarks)
+            raw_rect = keyboard.to_rectified(raw)
+            self.search_x, self.search_y = raw_rect[..., 0] if params.rectified else raw[..., 0], raw_rect[..., 1]
         #: the per-video tip calibration of the last ``distributions`` call (None: not estimated)
         self.calibration: TipCalibration | None = None
         #: the unsure notes of the last ``distributions`` call and why (``doubts``; None: no decode)
@@ -236,15 +243,16 @@ class FingerAssigner:
             valid &= frames <= np.maximum(end, start)[:, None]
         return np.clip(frames, 0, max(self.n_frames - 1, 0)), valid
 
-    def log_likelihood(self, targets: KeyTargets, frames: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    def log_likelihood(self, targets: KeyTargets, frames: np.ndarray, scale: float = 1.0,
+                       search: bool = False) -> np.ndarray:
         """[n, W, 10] log Gaussian (sigma x ``scale``) of each fingertip against each note's key
-        (-inf if unseen)."""
-        x = self.tip_x[frames]  # [n, W, 10]
+        (-inf if unseen); ``search``: of the offset search's fingertips."""
+        x = (self.search_x if search else self.tip_x)[frames]  # [n, W, 10]
         mu = targets.centre[:, None, None]
         sd = scale * targets.sigma[:, None, None]
         ll = -0.5 * ((x - mu) / sd) ** 2
         if self.params.depth_cue:
-            y = self.tip_y[frames]
+            y = (self.search_y if search else self.tip_y)[frames]
             below = np.clip(targets.y_lo[:, None, None] - y, 0, None)
             beyond = np.clip(y - targets.y_hi[:, None, None], 0, None)
             ll = ll - 0.5 * ((below + beyond) / self.params.depth_sigma) ** 2
@@ -376,7 +384,7 @@ class FingerAssigner:
         centre = np.rint((notes.onset + offset) * self.fps).astype(np.int64)
         frames = centre[:, None] + np.array([-1, 0, 1])[None, :]
         valid = (frames >= 0) & (frames < self.n_frames)
-        ll = self.log_likelihood(targets, np.clip(frames, 0, max(self.n_frames - 1, 0)))
+        ll = self.log_likelihood(targets, np.clip(frames, 0, max(self.n_frames - 1, 0)), search=True)
         nearest = np.where(valid, np.maximum(ll.max(axis=2), LOG_FLOOR), LOG_FLOOR)  # [n, 3]
         per_note = nearest @ np.array([0.25, 0.5, 0.25])
         dense = float(per_note[targets.on_keyboard].mean()) if targets.on_keyboard.any() else LOG_FLOOR
@@ -393,7 +401,7 @@ class FingerAssigner:
         the video counts the floor at half weight, so an offset covering more of the piece wins."""
         inside = (centre >= 0) & (centre < self.n_frames) & targets.on_keyboard
         frames = np.clip(centre, 0, max(self.n_frames - 1, 0))
-        nearest = np.maximum(self.log_likelihood(targets, frames[:, None])[:, 0].max(axis=1), LOG_FLOOR)
+        nearest = np.maximum(self.log_likelihood(targets, frames[:, None], search=True)[:, 0].max(axis=1), LOG_FLOOR)
         w = np.where(inside, self.evidence_weight[frames], 0.0)
         out = 0.5 * float((~inside & targets.on_keyboard).sum())
         total = float(w.sum()) + out
