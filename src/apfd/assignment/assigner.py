@@ -33,8 +33,9 @@ from apfd.midi import Notes
 from apfd.assignment.calibration import TipCalibration
 from apfd.assignment.calibration import estimate as estimate_calibration
 from apfd.assignment.decode import decode
+from apfd.assignment.doubts import unsure_notes
 from apfd.assignment.features import (finger_extension, hand_disorder, narrow_parts, near_weights, relabel_hands,
-                                      tip_jitter)
+                                      thumb_crossing, tip_jitter)
 
 SPARSE_REACH = 1.5  # frames from a model frame at which a note's evidence reaches 0 (survey tracks)
 LOG_FLOOR = -12.0  # log-likelihood floor for the offset search (a fingertip ~5 sigma away)
@@ -42,6 +43,9 @@ LOG_FLOOR = -12.0  # log-likelihood floor for the offset search (a fingertip ~5 
 
 CALIBRATION_SCALE = 0.35
 ROBUST_WEIGHT = 0.0003  # AssignParams.robust_weight in improved mode
+PRIOR_WEIGHT = 0.5  # AssignParams.prior_weight in improved mode (with the sequence decode)
+SWAP_MAX = 1.0  # AssignParams.swap_max in improved mode
+DIP_BLEND = 0.5  # AssignParams.dip_blend in improved mode
 
 
 @dataclass(frozen=True)
@@ -64,7 +68,9 @@ class AssignParams:
     #: the output distributions' sigma, as a share of sigma (a temperature; the offset search
     #: keeps sigma): paper 1.0; improved 0.35, fitted on the synthetic suite (docs/assignment.md)
     calibration_scale: float | None = None
-    dip_blend: float = 0.0  # the finger's point: (1 - b) * tip + b * DIP joint
+    #: the finger's point: (1 - b) * tip + b * DIP joint; improved mode 0.5 (issue 29: the landmark
+    #: model's tip is the nail's end, the pad that presses lies behind it; chosen leave-one-video-out)
+    dip_blend: float | None = None
     chord_exclusive: bool = False  # notes struck together use different fingers (exact marginals)
     chord_window_s: float = 0.03  # onsets this close (MIDI time) form one chord
     #: issue 20 (docs/assignment.md, "Sequence decode"): per-hand joint decode over the notes
@@ -101,6 +107,17 @@ class AssignParams:
     #: a hand's long fingers out of order (``hand_disorder``) widen its tips' Gaussians by this
     #: share (white keys per white key of disorder; 0: off)
     disorder_scale: float = 1.0
+    #: issue 29 (docs/assignment.md, "Musical prior"): the weight of the shipped fingering model's
+    #: chain in the sequence decode (a product of experts with the video evidence; 0: off); improved
+    #: mode 0.5, chosen leave-one-video-out (scripts/prior_weight.py)
+    prior_weight: float | None = None
+    #: issue 29: a hand whose thumb tip lies more than ``swap_from`` white keys on the little
+    #: finger's side of its index tip (``thumb_crossing``) may have the two drawn the wrong way
+    #: round: the frame's evidence mixes in the reading with the two tips exchanged, with a weight
+    #: rising to ``swap_max`` ``swap_ramp`` white keys further (0: off; improved mode 1.0)
+    swap_from: float = 0.3
+    swap_ramp: float = 0.5
+    swap_max: float | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in ("paper", "improved"):
@@ -114,14 +131,22 @@ class AssignParams:
             object.__setattr__(self, "calibration_scale", CALIBRATION_SCALE if improved else 1.0)
         if self.robust_weight is None:
             object.__setattr__(self, "robust_weight", ROBUST_WEIGHT if improved else 0.0)
+        if self.dip_blend is None:
+            object.__setattr__(self, "dip_blend", DIP_BLEND if improved else 0.0)
+        if self.prior_weight is None:
+            object.__setattr__(self, "prior_weight", PRIOR_WEIGHT if improved and self.sequence else 0.0)
+        if self.swap_max is None:
+            object.__setattr__(self, "swap_max", SWAP_MAX if improved else 0.0)
 
 
 def fingertips(landmarks: np.ndarray, dip_blend: float = 0.0) -> np.ndarray:
     """[n_frames, 2, 21, >=2] hand landmarks -> [n_frames, 10, 2] finger points (L1..L5, R1..R5):
-    the tips, or with ``dip_blend`` > 0 a point between each tip and the joint below it."""
+    the tips, or with ``dip_blend`` > 0 a point between each tip and the joint below it (the tip
+    where that joint is missing)."""
     tips = landmarks[:, :, list(TIP_INDEX), :2].astype(np.float64)
     if dip_blend:
-        tips = (1 - dip_blend) * tips + dip_blend * landmarks[:, :, list(DIP_INDEX), :2]
+        dip = landmarks[:, :, list(DIP_INDEX), :2].astype(np.float64)
+        tips = np.where(np.isfinite(dip), (1 - dip_blend) * tips + dip_blend * dip, tips)
     return tips.reshape(len(landmarks), N_FINGERS, 2)
 
 
@@ -178,8 +203,17 @@ class FingerAssigner:
         rect = keyboard.to_rectified(tips)
         self.tip_y = rect[..., 1]
         self.tip_x = rect[..., 0] if params.rectified else tips[..., 0]
+        #: the offset search's (``fit``) fingertips: the tips themselves (the point ``dip_blend`` moves
+        #: reaches the key later than the tip: it pulled Bach's searched offset 40 ms late)
+        self.search_x, self.search_y = self.tip_x, self.tip_y
+        if params.dip_blend:
+            raw = fingertips(landmarks)
+            raw_rect = keyboard.to_rectified(raw)
+            self.search_x, self.search_y = raw_rect[..., 0] if params.rectified else raw[..., 0], raw_rect[..., 1]
         #: the per-video tip calibration of the last ``distributions`` call (None: not estimated)
         self.calibration: TipCalibration | None = None
+        #: the unsure notes of the last ``distributions`` call and why (``doubts``; None: no decode)
+        self.unsure: list[dict] | None = None
         #: [n_frames, 10] each finger's extension (tip to its base joint, image px) as a share of
         #: its median over the video (NaN where unseen): a tucked finger is well below 1
         self.extension = finger_extension(landmarks)
@@ -190,6 +224,8 @@ class FingerAssigner:
         #: keys in this frame (white keys; 0 for a plausible hand): they never cross each other, so a
         #: bunched or reversed hand is the landmark model's failure (blur, a steep view)
         self.disorder = hand_disorder(self.tip_x) if params.rectified else np.zeros(self.tip_x.shape)
+        #: [n_frames, 2] how far each hand's thumb tip lies past its index tip (``thumb_crossing``)
+        self.crossing = thumb_crossing(self.tip_x) if params.rectified else np.zeros((self.n_frames, 2))
 
     def fingerprint_parts(self) -> tuple:
         """What the scores depend on, for content cache keys (``apfd.fingerprint``)."""
@@ -207,15 +243,16 @@ class FingerAssigner:
             valid &= frames <= np.maximum(end, start)[:, None]
         return np.clip(frames, 0, max(self.n_frames - 1, 0)), valid
 
-    def log_likelihood(self, targets: KeyTargets, frames: np.ndarray, scale: float = 1.0) -> np.ndarray:
+    def log_likelihood(self, targets: KeyTargets, frames: np.ndarray, scale: float = 1.0,
+                       search: bool = False) -> np.ndarray:
         """[n, W, 10] log Gaussian (sigma x ``scale``) of each fingertip against each note's key
-        (-inf if unseen)."""
-        x = self.tip_x[frames]  # [n, W, 10]
+        (-inf if unseen); ``search``: of the offset search's fingertips."""
+        x = (self.search_x if search else self.tip_x)[frames]  # [n, W, 10]
         mu = targets.centre[:, None, None]
         sd = scale * targets.sigma[:, None, None]
         ll = -0.5 * ((x - mu) / sd) ** 2
         if self.params.depth_cue:
-            y = self.tip_y[frames]
+            y = (self.search_y if search else self.tip_y)[frames]
             below = np.clip(targets.y_lo[:, None, None] - y, 0, None)
             beyond = np.clip(y - targets.y_hi[:, None, None], 0, None)
             ll = ll - 0.5 * ((below + beyond) / self.params.depth_sigma) ** 2
@@ -243,7 +280,11 @@ class FingerAssigner:
                 ll = self.evidence(targets, frames, scale, self.calibration.dx, narrow)
                 probs, n_frames, status = self._mixture(notes, targets, frames, valid, ll, exclusive=False)
         if p.sequence:
-            probs[ok] = decode(np.where(ok[:, None], probs, 0.0), notes, targets.centre, ok, p.chord_window_s)[ok]
+            evidence, prior = np.where(ok[:, None], probs, 0.0), np.full((len(probs), 5), np.nan)
+            probs[ok] = decode(evidence, notes, targets.centre, ok, p.chord_window_s, prior_weight=p.prior_weight,
+                               prior_out=prior)[ok]
+            crossed = self.crossing[frames] > p.swap_from if p.swap_max > 0 else None
+            self.unsure = unsure_notes(evidence, probs, ok, ll, valid, crossed, prior)
         elif p.chord_exclusive:
             probs = exclusive_marginals(probs, chords(notes.onset, ok, p.chord_window_s))
         return probs, n_frames, status
@@ -278,6 +319,8 @@ class FingerAssigner:
             # (a black key's tip 0.15 white keys past its edge lost 6 nats to a neighbour)
             ll = ll - 0.5 * back * (out / self.params.outline_sigma) ** 2
         ll = np.where(np.isfinite(ll), ll, -np.inf)
+        if self.params.swap_max > 0:
+            ll = self._swap_mixture(ll, frames)
         if self.params.robust_weight > 0:
             broad = -0.5 * ((x - targets.centre[:, None, None]) / (self.params.robust_sigma * targets.sigma[:, None, None])) ** 2
             ll = np.logaddexp(ll, np.log(self.params.robust_weight) + np.where(np.isfinite(broad), broad, -np.inf))
@@ -291,6 +334,22 @@ class FingerAssigner:
             unseen = ~np.isfinite(x)
             ll = np.where(seen & unseen, self.params.outlier_log, np.where(seen, ll, -np.inf))
         return ll
+
+    def _swap_mixture(self, ll: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """[n, W, 10] ``ll`` where a hand's thumb tip lies past its index tip: a mixture, with the
+        weight the crossing earns, of the reading as drawn and with the two tips exchanged."""
+        p = self.params
+        q = p.swap_max * np.clip((self.crossing[frames] - p.swap_from) / p.swap_ramp, 0.0, 1.0)  # [n, W, 2]
+        if not q.any():
+            return ll
+        out = ll.copy()
+        for h in (0, 1):
+            t, i = 5 * h, 5 * h + 1
+            w = q[..., h]
+            keep, swap = np.log(np.maximum(1.0 - w, 1e-300)), np.log(np.maximum(w, 1e-300))
+            out[..., t] = np.logaddexp(keep + ll[..., t], swap + ll[..., i])
+            out[..., i] = np.logaddexp(keep + ll[..., i], swap + ll[..., t])
+        return out
 
     def _mixture(self, notes: Notes, targets: KeyTargets, frames: np.ndarray, valid: np.ndarray,
                  ll: np.ndarray, exclusive: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -325,7 +384,7 @@ class FingerAssigner:
         centre = np.rint((notes.onset + offset) * self.fps).astype(np.int64)
         frames = centre[:, None] + np.array([-1, 0, 1])[None, :]
         valid = (frames >= 0) & (frames < self.n_frames)
-        ll = self.log_likelihood(targets, np.clip(frames, 0, max(self.n_frames - 1, 0)))
+        ll = self.log_likelihood(targets, np.clip(frames, 0, max(self.n_frames - 1, 0)), search=True)
         nearest = np.where(valid, np.maximum(ll.max(axis=2), LOG_FLOOR), LOG_FLOOR)  # [n, 3]
         per_note = nearest @ np.array([0.25, 0.5, 0.25])
         dense = float(per_note[targets.on_keyboard].mean()) if targets.on_keyboard.any() else LOG_FLOOR
@@ -342,7 +401,7 @@ class FingerAssigner:
         the video counts the floor at half weight, so an offset covering more of the piece wins."""
         inside = (centre >= 0) & (centre < self.n_frames) & targets.on_keyboard
         frames = np.clip(centre, 0, max(self.n_frames - 1, 0))
-        nearest = np.maximum(self.log_likelihood(targets, frames[:, None])[:, 0].max(axis=1), LOG_FLOOR)
+        nearest = np.maximum(self.log_likelihood(targets, frames[:, None], search=True)[:, 0].max(axis=1), LOG_FLOOR)
         w = np.where(inside, self.evidence_weight[frames], 0.0)
         out = 0.5 * float((~inside & targets.on_keyboard).sum())
         total = float(w.sum()) + out
