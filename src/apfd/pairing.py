@@ -2,7 +2,8 @@
 
 An offset search always finds *a* best offset, and a wrong MIDI's best offset can look as sure as a
 right one's (another take of the same piece puts the hands over the right keys most of the time).
-Two questions settle it, both asked of the fingertips at the found offset:
+Two questions settle it, both asked of the fingertips at the found offset (the offset search's:
+the tips themselves, ``FingerAssigner.search_x``):
 
 - **Does the timing matter?** The share of notes with a fingertip on their key at their onset
   (``hit_share``) against a null model: the same MIDI with its pitches shuffled among the notes of
@@ -156,8 +157,8 @@ def note_hits(assigner: FingerAssigner, targets: KeyTargets, onset_video_s: np.n
     valid = (frames >= 0) & (frames < assigner.n_frames)
     fr = np.clip(frames, 0, max(assigner.n_frames - 1, 0))
     with np.errstate(invalid="ignore"):
-        dx = np.abs(assigner.tip_x[fr] - targets.centre[:, None, None]) / targets.sigma[:, None, None]
-        y = assigner.tip_y[fr]
+        dx = np.abs(assigner.search_x[fr] - targets.centre[:, None, None]) / targets.sigma[:, None, None]
+        y = assigner.search_y[fr]
         in_depth = (y >= targets.y_lo[:, None, None] - DEPTH_SLACK) & (y <= targets.y_hi[:, None, None] + DEPTH_SLACK)
     near = np.where(np.isfinite(dx) & in_depth, dx, np.inf).min(axis=2) <= HIT_TOLERANCE
     inside = valid[:, 1] & targets.on_keyboard
@@ -168,7 +169,7 @@ def hand_seen(assigner: FingerAssigner, onset_video_s: np.ndarray) -> np.ndarray
     """[n] some fingertip is seen at the onset frame (without one a note says nothing either way)."""
     frame = np.rint(onset_video_s * assigner.fps).astype(np.int64)
     inside = (frame >= 0) & (frame < assigner.n_frames)
-    seen = np.isfinite(assigner.tip_x[np.clip(frame, 0, max(assigner.n_frames - 1, 0))]).any(axis=1)
+    seen = np.isfinite(assigner.search_x[np.clip(frame, 0, max(assigner.n_frames - 1, 0))]).any(axis=1)
     return inside & seen
 
 
@@ -178,7 +179,7 @@ def note_scores(assigner: FingerAssigner, targets: KeyTargets, onset_video_s: np
     centre = np.rint(onset_video_s * assigner.fps).astype(np.int64)
     frames = centre[:, None] + np.array([-1, 0, 1])[None, :]
     valid = (frames >= 0) & (frames < assigner.n_frames)
-    ll = assigner.log_likelihood(targets, np.clip(frames, 0, max(assigner.n_frames - 1, 0)))
+    ll = assigner.log_likelihood(targets, np.clip(frames, 0, max(assigner.n_frames - 1, 0)), search=True)
     nearest = np.where(valid, np.maximum(ll.max(axis=2), LOG_FLOOR), LOG_FLOOR)
     return nearest @ np.array([0.25, 0.5, 0.25])
 
