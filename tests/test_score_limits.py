@@ -190,3 +190,35 @@ def test_predict_leaves_nothing_when_its_score_cannot_be_written(tmp_path):
     assert r.returncode != 0
     assert not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.txt", "taken.musicxml"]  # no temporary left
+
+
+@pytest.mark.parametrize("n", [0, 1, 5, 63, 64, 65, 200, 1000])
+def test_a_hands_notes_are_decoded_in_parts_that_tile_it(n):
+    from apfd.fingering.model import chunks
+
+    parts = chunks(n, chunk=64, context=8)
+    kept = [i for _, _, a, b in parts for i in range(a, b)]
+    assert kept == list(range(n))
+    for lo, hi, a, b in parts:
+        assert 0 <= lo <= a <= b <= hi <= n and hi - lo <= 64
+
+
+def test_predicting_in_parts_keeps_the_fingering(monkeypatch):
+    """A long score decoded in parts (memory bounded) is fingered as it is whole."""
+    import numpy as np
+
+    from apfd.fingering import model as fm
+    from apfd.fingering.pig import Notes
+
+    rng = np.random.default_rng(0)
+    n = 900
+    onset = np.cumsum(rng.uniform(0.1, 0.3, n))
+    pitch = 60 + np.cumsum(rng.choice([-2, -1, 1, 2], n)).clip(-20, 20)
+    notes = Notes(onset, onset + 0.2, pitch, np.zeros(n, int), [""] * n, None)
+    m = fm.default_model()
+    whole = m.predict(notes)
+    monkeypatch.setattr(fm, "CHUNK", 256)
+    monkeypatch.setattr(fm, "CONTEXT", 64)
+    parts = m.predict(notes)
+    assert len(fm.chunks(n, fm.CHUNK, fm.CONTEXT)) == 8  # it was decoded in parts
+    assert np.mean(np.array(whole) == np.array(parts)) >= 0.99

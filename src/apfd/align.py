@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from apfd.assignment.assigner import FingerAssigner, key_targets
+from apfd.assignment.assigner import FingerAssigner, KeyTargets, key_targets
 from apfd.errors import InputError
 from apfd.midi import Notes
 
@@ -125,14 +125,25 @@ def first_audio_onset(y: np.ndarray, sr: int = 22050, threshold: float = 0.1) ->
 
 
 def _scan(assigner: FingerAssigner, notes: Notes, offsets: np.ndarray) -> np.ndarray:
+    """``assigner.fit`` at every offset, each on the notes near the video there (the rest score the
+    floor): the cost follows the notes the video can show, not the MIDI's length."""
     from apfd import stop
 
     targets = key_targets(notes.pitch, assigner.keyboard, assigner.params)
+    order = np.argsort(notes.onset, kind="stable")
+    onset = notes.onset[order]
+    n_keyboard = int(targets.on_keyboard.sum())
+    margin = 2.0 / assigner.fps
+    duration = assigner.n_frames / assigner.fps
     scores = np.empty(len(offsets))
     for i, o in enumerate(offsets):
         if i % 256 == 0:
             stop.check()
-        scores[i] = assigner.fit(notes, float(o), targets)
+        lo, hi = np.searchsorted(onset, [-o - margin, duration - o + margin])
+        idx = order[lo:hi]
+        sub = KeyTargets(targets.centre[idx], targets.sigma[idx], targets.y_lo[idx], targets.y_hi[idx],
+                         targets.on_keyboard[idx])
+        scores[i] = assigner.fit(_take(notes, idx), float(o), sub, n_keyboard)
     return scores
 
 
@@ -195,8 +206,10 @@ def search_offset(assigner: FingerAssigner, notes: Notes, duration_s: float,
     # the video covers most of the MIDI: a subsample scores every offset; else every note is needed
     coarse = _subsample(notes, coarse_notes) if duration_s >= 0.5 * (last - first) else notes
     n_offsets = max(1, int(np.ceil((hi - lo) / step)))
-    if n_offsets * len(coarse) > SEARCH_BUDGET:
-        step *= int(np.ceil(n_offsets * len(coarse) / SEARCH_BUDGET))
+    # each offset scores the notes near the video there (``_scan``): about this many
+    per_offset = len(coarse) * min(1.0, (duration_s + 1.0) / max(last - first, 1e-9))
+    if n_offsets * per_offset > SEARCH_BUDGET:
+        step *= int(np.ceil(n_offsets * per_offset / SEARCH_BUDGET))
     offsets = np.arange(lo, hi, step)
     if len(offsets) == 0:
         offsets = np.array([-first])

@@ -371,7 +371,8 @@ class FingerAssigner:
             probs = exclusive_marginals(probs, chords(notes.onset, status == "ok", self.params.chord_window_s))
         return probs, seen.sum(axis=1).astype(np.int16), status
 
-    def fit(self, notes: Notes, offset: float, targets: KeyTargets | None = None) -> float:
+    def fit(self, notes: Notes, offset: float, targets: KeyTargets | None = None,
+            n_keyboard: int | None = None) -> float:
         """Mean over notes of how well the nearest fingertip sits on the key at its onset.
 
         The score of the offset search: the log Gaussian of the *nearest* fingertip
@@ -379,20 +380,27 @@ class FingerAssigner:
         Not the paper's normalised confidence, which stays high wherever fingers are
         bunched; not the press window, whose later frames reward offsets at which the
         finger has not yet left, i.e. early ones.
+
+        ``n_keyboard``: ``notes`` are the ones near the video of a larger set with this many notes on
+        the keyboard; the others are outside the video and score the floor (the offset search
+        scores only what the video can show, so its cost follows the video, not the MIDI).
         """
         targets = targets if targets is not None else key_targets(notes.pitch, self.keyboard, self.params)
+        on_kb = int(targets.on_keyboard.sum())
+        away = 0 if n_keyboard is None else n_keyboard - on_kb  # on the keyboard, outside the video
         centre = np.rint((notes.onset + offset) * self.fps).astype(np.int64)
         frames = centre[:, None] + np.array([-1, 0, 1])[None, :]
         valid = (frames >= 0) & (frames < self.n_frames)
         ll = self.log_likelihood(targets, np.clip(frames, 0, max(self.n_frames - 1, 0)), search=True)
         nearest = np.where(valid, np.maximum(ll.max(axis=2), LOG_FLOOR), LOG_FLOOR)  # [n, 3]
         per_note = nearest @ np.array([0.25, 0.5, 0.25])
-        dense = float(per_note[targets.on_keyboard].mean()) if targets.on_keyboard.any() else LOG_FLOOR
+        total = on_kb + away
+        dense = float((per_note[targets.on_keyboard].sum() + LOG_FLOOR * away) / total) if total else LOG_FLOOR
         if self.evidence_weight is None:
             return dense
-        return 0.5 * dense + 0.5 * self._sparse_fit(targets, centre)
+        return 0.5 * dense + 0.5 * self._sparse_fit(targets, centre, away)
 
-    def _sparse_fit(self, targets: KeyTargets, centre: np.ndarray) -> float:
+    def _sparse_fit(self, targets: KeyTargets, centre: np.ndarray, away: int = 0) -> float:
         """The half of :meth:`fit` where only some frames are the model's (a survey): each note's
         nearest fingertip at its onset frame, weighted by how near a model frame that is. Fingertips
         interpolated between anchors 12 frames apart smear a press over half a second: alone they
@@ -403,7 +411,7 @@ class FingerAssigner:
         frames = np.clip(centre, 0, max(self.n_frames - 1, 0))
         nearest = np.maximum(self.log_likelihood(targets, frames[:, None], search=True)[:, 0].max(axis=1), LOG_FLOOR)
         w = np.where(inside, self.evidence_weight[frames], 0.0)
-        out = 0.5 * float((~inside & targets.on_keyboard).sum())
+        out = 0.5 * float((~inside & targets.on_keyboard).sum() + away)
         total = float(w.sum()) + out
         return float((w @ nearest + LOG_FLOOR * out) / total) if total > 0 else LOG_FLOOR
 

@@ -54,9 +54,10 @@ class FingeringModel:
             raise InputError("no notes to finger")
         out: list = [None] * n
         for seq in hand_sequences(notes_pitch, onset, offset, hand):
-            res = decode(*self.hand_scores(seq))
-            for j, i in enumerate(seq.index):
-                out[i] = res[j]
+            for lo, hi, keep_lo, keep_hi in chunks(len(seq), CHUNK, CONTEXT):
+                res = decode(*self.hand_scores(_part(seq, lo, hi)))
+                for j in range(keep_lo, keep_hi):
+                    out[seq.index[j]] = res[j - lo]
         return out
 
     def predict(self, notes: Notes) -> list[int]:
@@ -69,6 +70,31 @@ class FingeringModel:
         rows = self._run(np.asarray(pitch), np.asarray(onset, float), np.asarray(offset, float),
                          np.asarray(hand), marginals)
         return np.stack(rows)
+
+
+#: a hand's notes are decoded in parts of at most CHUNK notes, each with CONTEXT notes of its
+#: neighbours on either side that are decoded but not kept: memory stays bounded for a score of any
+#: length (a 200,000-note MIDI), and a part's kept notes see as much context as the nets use
+CHUNK = 4096
+CONTEXT = 128
+
+
+def chunks(n: int, chunk: int, context: int) -> list[tuple[int, int, int, int]]:
+    """(decoded from, to, kept from, to) covering 0..n, the kept ranges tiling it exactly."""
+    if n <= chunk:
+        return [(0, n, 0, n)]
+    step = chunk - 2 * context
+    out = []
+    for keep_lo in range(0, n, step):
+        keep_hi = min(n, keep_lo + step)
+        out.append((max(0, keep_lo - context), min(n, keep_hi + context), keep_lo, keep_hi))
+    return out
+
+
+def _part(seq: HandSeq, lo: int, hi: int) -> HandSeq:
+    chord = seq.chord[lo:hi]
+    return HandSeq(seq.index[lo:hi], seq.pitch[lo:hi], seq.onset[lo:hi], seq.offset[lo:hi], seq.left,
+                   chord - chord[0] if len(chord) else chord)
 
 
 def save(path: Path, members: list[tuple[str, dict[str, np.ndarray]]]) -> str:
