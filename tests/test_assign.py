@@ -92,7 +92,7 @@ def test_piece_confidence_is_product_of_maxima():
 
 
 def test_chord_notes_get_different_fingers() -> None:
-    from apfd.assignment.assigner import chords, exclusive_marginals
+    from apfd.assignment.chords import chords, exclusive_marginals
 
     onsets = np.array([0.0, 0.01, 0.02, 1.0, 2.0, 2.005])
     ok = np.array([True, True, True, True, True, False])

@@ -222,3 +222,40 @@ def test_predicting_in_parts_keeps_the_fingering(monkeypatch):
     parts = m.predict(notes)
     assert len(fm.chunks(n, fm.CHUNK, fm.CONTEXT)) == 8  # it was decoded in parts
     assert np.mean(np.array(whole) == np.array(parts)) >= 0.99
+
+
+def test_a_deployments_paths_stay_inside_the_service_folders(tmp_path, monkeypatch):
+    """``prefect deployment run -p out_dir=/any/dir`` is refused; the same path from this process (the
+    command line's own flows) is the user's to choose; the file system's root never is."""
+    from apfd import service_paths
+
+    home = tmp_path / "home"
+    (home / "data").mkdir(parents=True)
+    monkeypatch.setenv("APFD_HOME", str(home))
+    monkeypatch.setenv("APFD_ALLOWED_ROOTS", f'["{tmp_path / "media"}"]')
+    outside = tmp_path / "elsewhere" / "out"
+    assert service_paths.check_parameter(outside, "out_dir") == outside  # not from a deployment
+    with pytest.raises(InputError, match="root"):
+        service_paths.check_parameter("/", "inbox")
+    monkeypatch.setattr(service_paths, "from_deployment", lambda: True)
+    for ok in (home / "data" / "work" / "x", tmp_path / "media" / "take.mp4", home):
+        assert service_paths.check_parameter(ok, "out_dir") == ok.resolve()
+    for name, bad in (("out_dir", outside), ("dataset", "/etc"), ("inbox", home / ".." / "elsewhere")):
+        with pytest.raises(InputError, match=f"parameter {name}=.* outside the service's folders"):
+            service_paths.check_parameter(bad, name)
+    with pytest.raises(InputError, match="empty"):
+        service_paths.check_parameter("", "work")
+
+
+def test_the_extract_flow_from_a_deployment_refuses_an_out_dir_elsewhere(tmp_path, monkeypatch, prefect_harness):
+    from apfd import service_paths
+    from apfd.flows.extract import extract
+
+    monkeypatch.setenv("APFD_HOME", str(tmp_path / "home"))
+    monkeypatch.setattr(service_paths, "from_deployment", lambda: True)
+    state = extract(video=tmp_path / "home" / "v.mp4", midi=tmp_path / "home" / "v.mid", out_dir=tmp_path / "any",
+                    return_state=True)
+    assert state.is_failed()
+    with pytest.raises(InputError, match="parameter out_dir=.* outside"):
+        state.result()
+    assert not (tmp_path / "any").exists()
