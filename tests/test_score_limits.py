@@ -259,3 +259,27 @@ def test_the_extract_flow_from_a_deployment_refuses_an_out_dir_elsewhere(tmp_pat
     with pytest.raises(InputError, match="parameter out_dir=.* outside"):
         state.result()
     assert not (tmp_path / "any").exists()
+
+
+@pytest.mark.parametrize("text", ["videos:\n  - " + "[" * 20000 + "]" * 20000 + "\n",
+                                  "videos: " + "{a: " * 20000 + "1" + "}" * 20000 + "\n"])
+def test_a_catalog_nested_deep_is_one_line(text, tmp_path):
+    from apfd.dataset.catalog import load_catalog
+
+    path = tmp_path / "deep.yaml"
+    path.write_text(text)
+    with pytest.raises(InputError, match="nests over 32 levels deep"):
+        load_catalog(path)
+
+
+def test_a_results_folder_whose_video_json_nests_deep_is_one_line(tmp_path, sample_dir):
+    import shutil
+
+    from apfd.results import load_results
+
+    d = tmp_path / "r"
+    d.mkdir()
+    (d / "video.json").write_text("[" * 100000 + "]" * 100000)
+    shutil.copy(sample_dir / "truth.parquet", d / "notes.parquet")
+    with pytest.raises(InputError, match="unreadable results"):
+        load_results(d)

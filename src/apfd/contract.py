@@ -190,4 +190,8 @@ def write_video_meta(meta: VideoMeta, path: Path) -> None:
 
 
 def read_video_meta(path: Path) -> VideoMeta:
-    return VideoMeta.model_validate(json.loads(Path(path).read_text()))
+    try:
+        doc = json.loads(Path(path).read_text())
+    except RecursionError:  # nested past what the JSON reader recurses into: not a video.json
+        raise ValueError(f"{path} nests too deep for a video.json") from None
+    return VideoMeta.model_validate(doc)

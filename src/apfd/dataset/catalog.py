@@ -102,13 +102,34 @@ def check_inside(path: Path, roots: list[Path]) -> Path:
     return Path(path).resolve()
 
 
+MAX_CATALOG_BYTES = 16 * 2**20
+MAX_YAML_DEPTH = 32  # a catalog nests 3 deep; PyYAML builds nested values recursively
+
+
+def check_yaml_cost(text: str, path: Path) -> None:
+    """Refuse a catalog past a size or nesting limit before it is built (PyYAML's parser walks its
+    events without recursion; its composer, which ``safe_load`` runs, recurses once per level)."""
+    if len(text) > MAX_CATALOG_BYTES:
+        raise InputError(f"catalog is over {MAX_CATALOG_BYTES // 2**20} MB: {path}")
+    depth = 0
+    for event in yaml.parse(text):
+        if isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+            depth += 1
+            if depth > MAX_YAML_DEPTH:
+                raise InputError(f"catalog nests over {MAX_YAML_DEPTH} levels deep: {path}")
+        elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+            depth -= 1
+
+
 def load_catalog(path: Path, roots: list[Path] | None = None) -> list[CatalogEntry]:
     """Read and validate a catalog; local paths become absolute and are checked against roots."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"catalog not found: {path}")
     try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
+        check_yaml_cost(text, path)
+        raw = yaml.safe_load(text)
         catalog = Catalog.model_validate(raw if raw is not None else {})
     except yaml.YAMLError as exc:
         raise InputError(f"catalog is not valid YAML: {path} ({type(exc).__name__})") from None
