@@ -283,3 +283,15 @@ def test_a_results_folder_whose_video_json_nests_deep_is_one_line(tmp_path, samp
     shutil.copy(sample_dir / "truth.parquet", d / "notes.parquet")
     with pytest.raises(InputError, match="unreadable results"):
         load_results(d)
+
+
+def test_a_review_page_holds_the_least_sure_notes_up_to_its_limit():
+    import pyarrow as pa
+
+    from apfd.outputs.review import notes_to_review
+
+    conf = [0.45, 0.1, None, 0.3, 0.2, 0.9, 0.05]
+    status = ["ok", "ok", "no_hand", "ok", "ok", "ok", "ok"]
+    table = pa.table({"note_index": list(range(7)), "confidence": conf, "status": status})
+    assert [r["note_index"] for r in notes_to_review(table)] == [0, 1, 2, 3, 4, 6]
+    assert [r["note_index"] for r in notes_to_review(table, limit=3)] == [1, 2, 6]  # least sure, in note order

@@ -27,13 +27,20 @@ CROP_WIDTH = 360  # px of the embedded crops
 AROUND_S = (-0.15, 0.0, 0.15)  # the frames shown per note: before, at and after its onset (video time)
 
 
-def notes_to_review(notes: pa.Table, threshold: float = THRESHOLD) -> list[dict]:
-    """Rows (as dicts) of the notes below ``threshold`` confidence or with no hand seen."""
+MAX_PAGE_NOTES = 400  # a page's rows at most (3 JPEG crops each, ~70 KB): a page stays under ~30 MB
+
+
+def notes_to_review(notes: pa.Table, threshold: float = THRESHOLD, limit: int | None = None) -> list[dict]:
+    """Rows (as dicts) of the notes below ``threshold`` confidence or with no hand seen, in note
+    order; with ``limit``, the ``limit`` least sure of them (no hand seen counts as 0)."""
     rows = []
     for r in notes.to_pylist():
         conf = r["confidence"]
         if r["status"] == "no_hand" or (r["status"] == "ok" and conf is not None and conf < threshold):
             rows.append(r)
+    if limit is not None and len(rows) > limit:
+        keep = sorted(range(len(rows)), key=lambda i: (rows[i]["confidence"] or 0.0, i))[:limit]
+        rows = [rows[i] for i in sorted(keep)]
     return rows
 
 
@@ -88,7 +95,7 @@ def review_items(video: Path, keyboard: KeyboardGeometry, landmarks: np.ndarray 
     from apfd.video import iter_frames, probe
 
     info = probe(video)
-    rows = notes_to_review(notes, threshold)
+    rows = notes_to_review(notes, threshold, MAX_PAGE_NOTES)
     wanted: dict[int, list[tuple[int, int]]] = {}  # frame -> (note_index, position in AROUND_S)
     for r in rows:
         for k, dt in enumerate(AROUND_S):
@@ -246,5 +253,11 @@ def write_review(video: Path, results: Path, out_path: Path, threshold: float = 
         score = score_svg(res.notes, res.video_id) if res.notes.num_rows else None
     except Exception:  # the score is context for the reviewer, never a reason to fail the page
         score = None
-    atomic_write_bytes(Path(out_path), render_review_html(res.video_id, items, threshold, score).encode())
+    page = render_review_html(res.video_id, items, threshold, score)
+    left_out = len(notes_to_review(res.notes, threshold)) - len(items)
+    if left_out:  # the page says so: the least sure come first, the next page after they are corrected
+        page = page.replace("<p>Notes with confidence below", f"<p><b>{left_out} more notes are below the threshold "
+                            f"and not on this page</b> (at most {MAX_PAGE_NOTES}, the least sure): correct these, "
+                            "rebuild, and review again. Notes with confidence below", 1)
+    atomic_write_bytes(Path(out_path), page.encode())
     return len(items)
