@@ -295,3 +295,20 @@ def test_a_review_page_holds_the_least_sure_notes_up_to_its_limit():
     table = pa.table({"note_index": list(range(7)), "confidence": conf, "status": status})
     assert [r["note_index"] for r in notes_to_review(table)] == [0, 1, 2, 3, 4, 6]
     assert [r["note_index"] for r in notes_to_review(table, limit=3)] == [1, 2, 6]  # least sure, in note order
+
+
+def test_a_damaged_table_is_named_before_a_commit_and_left_as_it_is(tmp_path):
+    from apfd.dataset import tables as ds
+    from tests.test_contract import make_notes
+    from tests.test_dataset import row
+
+    root = tmp_path / "apfd"
+    ds.commit_build(root, [row("a", "k1")], [make_notes(3, video_id=["a"] * 3)], {})
+    data = sorted((root / "notes").glob("*.parquet"))
+    assert data
+    data[0].unlink()  # a data file of the current version lost
+    history = (root / "notes" / "_delta_log").iterdir()
+    before = sorted(p.name for p in history)
+    with pytest.raises(InputError, match="notes is damaged: 1 of its data files are missing"):
+        ds.commit_build(root, [row("b", "k1")], [make_notes(2, video_id=["b"] * 2)], {})
+    assert sorted(p.name for p in (root / "notes" / "_delta_log").iterdir()) == before  # nothing committed

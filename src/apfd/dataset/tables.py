@@ -21,6 +21,7 @@ import pyarrow.compute as pc
 from deltalake import CommitProperties, DeltaTable, write_deltalake
 
 from apfd.contract import NOTES_SCHEMA, VIDEOS_SCHEMA, VideoMeta, validate_notes
+from apfd.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -154,8 +155,24 @@ def commit_build(root: Path, videos: list[dict], notes: list[pa.Table], metadata
     return None
 
 
+def check_intact(path: Path) -> None:
+    """Every data file of the table's current version is there (a deleted Parquet file would be
+    committed over, and the rows in it lost for good); InputError naming the table and a file."""
+    from urllib.parse import unquote, urlparse
+
+    table = _load(path)
+    if table is None:
+        return
+    missing = [u for u in table.file_uris() if not Path(unquote(urlparse(u).path) if "://" in u else u).is_file()]
+    if missing:
+        raise InputError(f"dataset table {path} is damaged: {len(missing)} of its data files are missing "
+                         f"(e.g. {Path(missing[0]).name}); restore them or an earlier version before a new commit")
+
+
 def _commit_once(root: Path, videos: list[dict], notes: list[pa.Table], metadata: dict,
                  version_name: str | None) -> str | None:
+    for path in (notes_path(root), videos_path(root)):
+        check_intact(path)
     held = current_keys(root)
     changed = [v for v in videos if held.get(v["video_id"]) != (v["extract_key"], v["status"])]
     if not changed:
@@ -225,7 +242,6 @@ def versions(root: Path) -> list[dict]:
 
 def resolve_version(root: Path, version: str | int | None) -> dict:
     """A build by name (``2026.12.13``) or by the notes table's Delta version; None = latest."""
-    from apfd.errors import InputError
 
     builds = _builds(Path(root))
     if not builds:
