@@ -312,3 +312,16 @@ def test_a_damaged_table_is_named_before_a_commit_and_left_as_it_is(tmp_path):
     with pytest.raises(InputError, match="notes is damaged: 1 of its data files are missing"):
         ds.commit_build(root, [row("b", "k1")], [make_notes(2, video_id=["b"] * 2)], {})
     assert sorted(p.name for p in (root / "notes" / "_delta_log").iterdir()) == before  # nothing committed
+
+
+def test_forty_notes_at_one_instant_have_no_drift_to_fit():
+    import numpy as np
+
+    from apfd import align
+    from apfd.assignment.assigner import AssignParams, FingerAssigner
+    from apfd.midi import Notes
+    from tests.helpers import scenario
+
+    kb, lm, _, _, fps, _ = scenario(seconds=10)
+    chord = Notes(np.full(40, 2.0), np.full(40, 2.5), np.arange(40, 80, dtype=np.int16), np.full(40, 80, np.int16))
+    assert align.estimate_drift(FingerAssigner(lm, kb, fps, AssignParams()), chord, 0.0) is None

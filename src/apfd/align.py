@@ -264,6 +264,8 @@ def estimate_drift(assigner: FingerAssigner, notes: Notes, offset: float, n_segm
         best, _, _, _ = refine(assigner, seg, offset, radius_s)
         mids.append(float(np.median(seg.onset)))
         offs.append(best)
+    if np.ptp(mids) <= 0:  # every segment at one instant (a chord struck at once): no clock to fit
+        return None
     slope, intercept = np.polyfit(mids, offs, 1)
     span = float(notes.onset[-1] - notes.onset[0])
     return {
