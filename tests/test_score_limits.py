@@ -325,3 +325,32 @@ def test_forty_notes_at_one_instant_have_no_drift_to_fit():
     kb, lm, _, _, fps, _ = scenario(seconds=10)
     chord = Notes(np.full(40, 2.0), np.full(40, 2.5), np.arange(40, 80, dtype=np.int16), np.full(40, 80, np.int16))
     assert align.estimate_drift(FingerAssigner(lm, kb, fps, AssignParams()), chord, 0.0) is None
+
+
+def test_a_signal_during_export_leaves_no_hidden_folder(tmp_path, monkeypatch):
+    import os
+    import signal
+
+    from apfd import stop
+    from apfd.dataset import card, tables as ds
+    from tests.test_contract import make_notes
+    from tests.test_dataset import row
+
+    root = tmp_path / "apfd"
+    ds.commit_build(root, [row("a", "k1")], [make_notes(3, video_id=["a"] * 3)], {})
+
+    def killed(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGTERM)  # the signal arrives while the snapshot is half written
+
+    from typer.testing import CliRunner
+
+    from apfd.cli import app
+
+    monkeypatch.setattr(card, "finger_chart", killed)
+    stop.reset()
+    try:
+        r = CliRunner().invoke(app, ["export", "--out", str(tmp_path / "snapshot"), "--dataset", str(root)])
+    finally:
+        stop.reset()
+    assert r.exit_code == 143, r.output  # stopped, in one line, not killed mid-write
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["apfd"]

@@ -156,5 +156,8 @@ def export(out_dir: Annotated[Path, typer.Option("--out", help="empty or new fol
     from apfd.dataset.card import export_version
     from apfd.config import settings
 
-    r = export_version(dataset or settings().dataset_dir, version, out_dir)
+    from apfd import stop
+
+    with stop.on_signals():  # SIGTERM / SIGINT: the half-written snapshot folder is removed, one line
+        r = export_version(dataset or settings().dataset_dir, version, out_dir)
     out.print(f"exported version {r['name']}: {r['n_notes']} notes of {r['n_videos']} videos -> {r['out']}")

@@ -19,9 +19,10 @@ def predict(score: Path = typer.Argument(..., help="PIG .txt, MIDI or MusicXML")
             musicxml: Path | None = typer.Option(None, "--musicxml", help="also write the fingered score"),
             model: Path | None = typer.Option(None, "--model", help="model directory (default: shipped)")) -> None:
     """Finger every note; the PIG output keeps the input's notes, order and columns."""
+    from apfd import stop
+    from apfd.contract import atomic_write_bytes
     from apfd.fingering.model import default_model, load_dir
     from apfd.fingering.pig import format_pig
-    from apfd.contract import atomic_write_bytes
     from apfd.fingering.scores import load_score, write_musicxml
 
     loaded = load_score(score)
@@ -30,20 +31,21 @@ def predict(score: Path = typer.Argument(..., help="PIG .txt, MIDI or MusicXML")
     fingers = (load_dir(model) if model else default_model()).predict(loaded.notes)
     text = format_pig(loaded.notes, fingers).encode()
     # both outputs or neither: the score is written under a temporary name and renamed into place,
-    # then the PIG text is written whole; a failure or a signal removes what was begun
+    # then the PIG text is written whole; a failure or a signal (raised here) removes what was begun
     staged = placed = None
-    try:
-        if musicxml is not None:
-            staged = musicxml.with_name(f".{musicxml.name}.{os.getpid()}.tmp{musicxml.suffix}")
-            write_musicxml(loaded, fingers, staged)
-            os.replace(staged, musicxml)
-            staged, placed = None, musicxml
-        atomic_write_bytes(out, text)
-        placed = None
-    finally:
-        for path in (staged, placed):
-            if path is not None:
-                path.unlink(missing_ok=True)
+    with stop.on_signals():
+        try:
+            if musicxml is not None:
+                staged = musicxml.with_name(f".{musicxml.name}.{os.getpid()}.tmp{musicxml.suffix}")
+                write_musicxml(loaded, fingers, staged)
+                os.replace(staged, musicxml)
+                staged, placed = None, musicxml
+            atomic_write_bytes(out, text)
+            placed = None
+        finally:
+            for path in (staged, placed):
+                if path is not None:
+                    path.unlink(missing_ok=True)
     typer.echo(f"{out}: {len(fingers)} notes fingered")
 
 
