@@ -78,9 +78,9 @@ bench-mediapipe-env:
 	$(PYTHON) -m venv .venv-mediapipe
 	.venv-mediapipe/bin/pip install -q "mediapipe==0.10.14" "numpy<2"
 
-# Long property-test run of the MIDI reader, catalog parser and notes contract.
+# Long property-test run of the MIDI reader, catalog parser, notes contract, score formats and folder settings.
 fuzz: $(STAMP)
-	APFD_FUZZ_EXAMPLES=5000 $(BIN)/pytest -q tests/test_fuzz.py
+	APFD_FUZZ_EXAMPLES=5000 $(BIN)/pytest -q tests/test_fuzz.py tests/test_fuzz_scores.py
 
 # Fingering prediction (docs/fingering.md): re-create models/fingering/ from ../shared/data/pig
 # (the `train` extra: JAX + optax on the CPU), retrain and compare byte for byte, or print the results table.

@@ -117,10 +117,16 @@ def settings() -> Settings:
 
     from apfd.errors import ConfigError
 
+    from pydantic_settings import SettingsError
+
     try:
         return Settings()
     except ValidationError as exc:
         raise ConfigError(_one_line(exc)) from None
+    except SettingsError as exc:  # a value its source cannot even parse (APFD_ALLOWED_ROOTS not JSON)
+        field = str(exc).split('field "', 1)[-1].split('"', 1)[0]
+        raise ConfigError(f"bad setting APFD_{field.upper()}={os.environ.get(f'APFD_{field.upper()}', '')!r}: "
+                          "not a JSON list of folders") from None
 
 
 def _one_line(exc) -> str:
