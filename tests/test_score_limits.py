@@ -354,3 +354,18 @@ def test_a_signal_during_export_leaves_no_hidden_folder(tmp_path, monkeypatch):
         stop.reset()
     assert r.exit_code == 143, r.output  # stopped, in one line, not killed mid-write
     assert sorted(p.name for p in tmp_path.iterdir()) == ["apfd"]
+
+
+@pytest.mark.parametrize("error", [PermissionError(13, "Permission denied"), OSError(28, "No space left on device")])
+def test_a_dataset_that_cannot_be_written_is_one_line(tmp_path, monkeypatch, error):
+    from apfd.dataset import tables as ds
+    from tests.test_contract import make_notes
+    from tests.test_dataset import row
+
+    def refuse(*args, **kwargs):
+        raise error
+
+    monkeypatch.setattr(ds, "write_deltalake", refuse)
+    with pytest.raises(InputError, match=r"cannot commit to the dataset at .*: (PermissionError|OSError)") as exc:
+        ds.commit_build(tmp_path / "apfd", [row("a", "k1")], [make_notes(3, video_id=["a"] * 3)], {})
+    assert "\n" not in str(exc.value)

@@ -142,16 +142,24 @@ def commit_build(root: Path, videos: list[dict], notes: list[pa.Table], metadata
     from deltalake.exceptions import CommitFailedError
     from filelock import FileLock
 
+    from deltalake.exceptions import DeltaError
+
     root = Path(root)
-    root.mkdir(parents=True, exist_ok=True)
-    for attempt in range(COMMIT_ATTEMPTS):
-        try:
-            with FileLock(str(root / ".commit.lock"), timeout=600):
-                return _commit_once(root, videos, notes, metadata, version_name)
-        except CommitFailedError:
-            if attempt == COMMIT_ATTEMPTS - 1:
-                raise
-            time.sleep(0.2 * 2**attempt)
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        for attempt in range(COMMIT_ATTEMPTS):
+            try:
+                with FileLock(str(root / ".commit.lock"), timeout=600):
+                    return _commit_once(root, videos, notes, metadata, version_name)
+            except CommitFailedError:
+                if attempt == COMMIT_ATTEMPTS - 1:
+                    raise
+                time.sleep(0.2 * 2**attempt)
+    except (OSError, DeltaError) as exc:  # a read-only or full disk, a table it cannot write: one line
+        if isinstance(exc, CommitFailedError):
+            raise
+        first = (str(exc).splitlines() or [type(exc).__name__])[0][:300]
+        raise InputError(f"cannot commit to the dataset at {root}: {type(exc).__name__}: {first}") from None
     return None
 
 
