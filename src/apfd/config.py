@@ -160,6 +160,7 @@ def configure_prefect(s: Settings | None = None, verbosity: int = 0) -> None:
         "PREFECT_LOGGING_LEVEL": "INFO",
         "PREFECT_SERVER_LOGGING_LEVEL": "CRITICAL",
         "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "90",
+        "PREFECT_LOGGING_EXTRA_LOGGERS": "apfd",  # the domain's warnings (the inbox's notes) in the run's log
     }
     for key, value in defaults.items():
         os.environ.setdefault(key, value)

@@ -76,6 +76,27 @@ def _stops_cleanly():
         raise
 
 
+@contextmanager
+def _said(quiet: bool):
+    """The ``apfd`` logger's warnings while the build is planned, printed on stderr (no Prefect yet)."""
+    import logging
+
+    class Say(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            if not quiet:
+                err.print(record.getMessage(), style="yellow", highlight=False, markup=False)
+
+    log = logging.getLogger("apfd")
+    handler, propagate = Say(level=logging.WARNING), log.propagate
+    log.addHandler(handler)
+    log.propagate = False
+    try:
+        yield
+    finally:
+        log.removeHandler(handler)
+        log.propagate = propagate
+
+
 def _run_build(kind: str, catalog: Path | None, inbox: Path | None, dataset: Path | None, mode: str,
                frame_step: int, track_every: int | None, model_frames: str | None = None,
                verbosity: int = 0) -> None:
@@ -88,7 +109,9 @@ def _run_build(kind: str, catalog: Path | None, inbox: Path | None, dataset: Pat
     params = PipelineParams.of(mode, frame_step, track_every, model_frames)  # a bad knob is one line here
     s = settings()
     root = dataset or s.dataset_dir
-    plan = plan_build(gather_entries(catalog, inbox, s.work_dir), ds.current_keys(root), params)
+    with _said(quiet=verbosity < 0):  # the inbox's notes (a video waiting for its MIDI, a name twice)
+        entries = gather_entries(catalog, inbox, s.work_dir)
+    plan = plan_build(entries, ds.current_keys(root), params)
     if not plan.todo:
         if verbosity >= 0:
             for entry in plan.entries:

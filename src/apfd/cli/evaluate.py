@@ -23,7 +23,11 @@ def evaluate(pred: Annotated[Path, typer.Argument(help="predicted notes.parquet"
     """Accuracy and precision/recall/F1 at confidence thresholds 0, 0.5, 0.9 (paper's Table 1), and the
     reliability diagram's bins (notes, mean confidence, accuracy per tenth of confidence)."""
     from apfd.assignment.evaluate import evaluate as run, load_fingering
+    from apfd.errors import InputError
 
+    if pred.suffix.lower() == ".jsonl" and truth.suffix.lower() != ".jsonl":
+        raise InputError(f"PRED {pred.name} is a JSON-lines truth file and TRUTH {truth.name} is not: "
+                         "the two are swapped? (apfd eval PRED_NOTES TRUTH_NOTES)")
     result = run(load_fingering(pred), load_fingering(truth))
     if as_json:
         print(json.dumps(result))

@@ -101,7 +101,8 @@ def hands(images: Annotated[list[Path], typer.Argument(help="images to find hand
         print(json.dumps({"image": str(path), "hands": [h.to_json() for h in found]}))
 
 
-@app.command()
+@app.command(epilog=examples("apfd keyboard take.mp4", "apfd keyboard frame.png --debug-image keys.png",
+                             "apfd keyboard cut-still.jpg --allow-unreliable-keyboard"))
 @one_line_errors
 def keyboard(source: Annotated[Path, typer.Argument(help="a video or an image")],
              debug_image: Annotated[Optional[Path], typer.Option(help="write the debug drawing here (key "

@@ -154,5 +154,13 @@ def review(video_dir: Annotated[Path, dir_arg],
     from apfd.outputs.review import write_review
 
     n = write_review(_video_of(video_dir, video), video_dir, out_path, threshold)
+    if n == 0:  # say what the page would need: the least sure note, and the option that reaches it
+        from apfd.results import load_notes
+
+        conf = [c for c in load_notes(video_dir).column("confidence").to_pylist() if c is not None]
+        lowest = f"the least sure note has confidence {min(conf):.3f}" if conf else "no note has a distribution"
+        out.print(f"wrote {out_path}: no note is below confidence {threshold:g} ({lowest}); "
+                  f"--threshold {min(1.0, round(min(conf) + 0.05, 2)) if conf else 1.0:g} lists it", highlight=False)
+        return
     out.print(f"wrote {out_path}: {n} notes to review; open it in a browser, pick fingers, save, and put the "
               f"saved file in data/corrections/ (APFD_CORRECTIONS): the next build merges it", highlight=False)

@@ -149,8 +149,12 @@ def load_catalog(path: Path, roots: list[Path] | None = None) -> list[CatalogEnt
     allowed = [base, *(roots or []), *settings().allowed_roots]
     out = []
     for e in catalog.videos:
-        updates = {k: str(resolve_local(v, base, allowed)) for k, v in e.locations().items()
-                   if not is_url(v) or is_file_url(v)}
+        try:
+            updates = {k: str(resolve_local(v, base, allowed)) for k, v in e.locations().items()
+                       if not is_url(v) or is_file_url(v)}
+        except InputError as exc:
+            raise InputError(f"invalid catalog {path}: video {e.video_id}: {exc} (allowed: the catalog's folder, "
+                             "the inbox and APFD_ALLOWED_ROOTS, a JSON list of folders)") from None
         out.append(e.model_copy(update=updates))
     return out
 
@@ -172,7 +176,11 @@ def scan_inbox(inbox: Path) -> list[CatalogEntry]:
                     stems.count(video.stem), ", ".join(v.name for v in videos if v.stem == video.stem))
             continue
         midi = next((video.with_suffix(s) for s in MIDI_SUFFIXES if video.with_suffix(s).is_file()), None)
-        if midi is None or not is_safe_id(video.stem) or not inside(video, [inbox]) or not inside(midi, [inbox]):
+        if midi is None:  # said, not skipped in silence: a video with sound and no MIDI is not extracted yet
+            logging.getLogger("apfd").warning("inbox: %s has no %s.mid beside it: it waits for its MIDI",
+                                              video.name, video.stem)
+            continue
+        if not is_safe_id(video.stem) or not inside(video, [inbox]) or not inside(midi, [inbox]):
             continue
         entries.append(CatalogEntry(video_id=video.stem, video=str(video.resolve()), midi=str(midi.resolve()),
                                     title=video.stem))

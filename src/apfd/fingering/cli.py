@@ -10,10 +10,17 @@ import typer
 
 from apfd.errors import InputError
 
+def _examples(*lines: str) -> str:
+    """An epilog of examples, as ``apfd.cli.common.examples`` writes them (not imported: the CLI
+    package imports this module)."""
+    return "Examples:\n\n" + "\n\n".join(f"  $ {line}" for line in lines)
+
+
 app = typer.Typer(help="Fingering prediction from notes alone (PIG, MIDI, MusicXML).", no_args_is_help=True)
 
 
-@app.command()
+@app.command(epilog=_examples("apfd fingering predict score.mid --out score.pig --musicxml score.musicxml",
+                              "apfd fingering predict piece_fingering.txt --out fingered.txt"))
 def predict(score: Path = typer.Argument(..., help="PIG .txt, MIDI or MusicXML"),
             out: Path = typer.Option(..., "--out", help="PIG text with a finger on every line"),
             musicxml: Path | None = typer.Option(None, "--musicxml", help="also write the fingered score"),
@@ -49,11 +56,13 @@ def predict(score: Path = typer.Argument(..., help="PIG .txt, MIDI or MusicXML")
     typer.echo(f"{out}: {len(fingers)} notes fingered")
 
 
-@app.command()
+@app.command(epilog=_examples("apfd fingering train --out my-model",
+                              "apfd fingering train --pig ../shared/data/pig --dataset data/apfd --out my-model"))
 def train(pig: Path | None = typer.Option(None, "--pig", help="PIG root (default: ../shared/data/pig)"),
           dataset: Path | None = typer.Option(None, "--dataset", help="APFD Delta dataset to pre-train on"),
           version: str | None = typer.Option(None, "--version", help="dataset version (default: latest)"),
-          out: Path = typer.Option(Path("models/fingering"), "--out", help="model directory"),
+          out: Path = typer.Option(..., "--out", help="model directory to write (the shipped model is "
+                                                      "models/fingering: `make fingering-model` rewrites it)"),
           steps: int | None = typer.Option(None, "--steps", help="override training steps (quick runs)"),
           seeds: int | None = typer.Option(None, "--seeds", help="ensemble size override")) -> None:
     """Train the shipped recipe on PIG 031-150 (optionally pre-trained on the dataset) and write the model."""
@@ -63,7 +72,8 @@ def train(pig: Path | None = typer.Option(None, "--pig", help="PIG root (default
     typer.echo(f"{out / manifest['file']}: sha256 {manifest['sha256']}")
 
 
-@app.command()
+@app.command(epilog=_examples("apfd fingering evaluate --pig ../shared/data/pig",
+                              "apfd fingering evaluate --pig ../shared/data/pig --model my-model --json"))
 def evaluate(pig: Path = typer.Option(..., "--pig", help="PIG root or FingeringFiles directory"),
              model: Path | None = typer.Option(None, "--model", help="model directory (default: shipped)"),
              as_json: bool = typer.Option(False, "--json", help="print the full result as JSON")) -> None:

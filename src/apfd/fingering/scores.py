@@ -102,6 +102,8 @@ def load_score(path: str | Path) -> Score:
         return read_midi(p)
     if suffix in (".xml", ".musicxml", ".mxl"):
         return read_musicxml(p)
+    if suffix not in (".txt", ".pig", ""):
+        raise InputError(f"{p.name}: not a score: give PIG (.txt), MIDI (.mid, .midi) or MusicXML (.xml, .musicxml, .mxl)")
     return Score(read_pig(p))
 
 

@@ -1,0 +1,77 @@
+"""Issue 34's smaller things that are fixed: each mistake is told in one line that says what to do."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+from typer.testing import CliRunner
+
+from apfd.cli import app
+
+
+def _run(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "apfd.cli", *args], capture_output=True, text=True, timeout=300,
+                          cwd=cwd)
+
+
+def test_eval_with_its_arguments_swapped_says_so(tmp_path, sample_dir):
+    truth = tmp_path / "truth.jsonl"
+    truth.write_text('{"pitch": 60, "onset_s": 0.5, "hand": "R", "finger": 1}\n')
+    r = CliRunner().invoke(app, ["eval", str(truth), str(sample_dir / "truth.parquet")])
+    assert r.exit_code == 2 and "swapped" in r.output
+
+
+def test_predict_on_an_image_is_not_a_score(tmp_path):
+    png = tmp_path / "x.png"
+    png.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(range(256)))
+    r = CliRunner().invoke(app, ["fingering", "predict", str(png), "--out", str(tmp_path / "x.pig")])
+    assert r.exit_code == 2 and "not a score: give PIG" in r.output and "UnicodeDecodeError" not in r.output
+
+
+def test_fingering_train_needs_its_out_folder():
+    r = CliRunner().invoke(app, ["fingering", "train", "--steps", "1"])
+    assert r.exit_code == 2 and "--out" in r.output
+
+
+@pytest.mark.parametrize("command", [["keyboard"], ["fingering", "predict"], ["fingering", "train"],
+                                     ["fingering", "evaluate"]])
+def test_every_command_shows_an_example(command):
+    r = CliRunner().invoke(app, [*command, "--help"])
+    assert r.exit_code == 0 and "Examples:" in r.output and "$ apfd " in r.output
+
+
+def test_a_catalog_path_outside_names_the_video_and_the_setting(tmp_path):
+    from apfd.dataset.catalog import load_catalog
+    from apfd.errors import InputError
+
+    (tmp_path / "c").mkdir()
+    catalog = tmp_path / "c" / "catalog.yaml"
+    catalog.write_text("videos:\n  - {video_id: take-7, video: ../v.mp4, midi: ../v.mid}\n")
+    with pytest.raises(InputError, match="video take-7: path outside the allowed folders.*APFD_ALLOWED_ROOTS"):
+        load_catalog(catalog)
+
+
+def test_refresh_says_why_an_inbox_video_waits(tmp_path, sample_dir):
+    import shutil
+
+    inbox = tmp_path / "inbox"
+    inbox.mkdir()
+    shutil.copy(sample_dir / "video.mp4", inbox / "s.mp4")
+    env_home = tmp_path / "home"
+    r = subprocess.run([sys.executable, "-m", "apfd.cli", "refresh", "--inbox", str(inbox), "--dataset",
+                        str(tmp_path / "ds")], capture_output=True, text=True, timeout=300,
+                       env={**__import__("os").environ, "APFD_HOME": str(env_home)})
+    assert r.returncode == 0, r.stderr
+    assert "inbox: s.mp4 has no s.mid beside it: it waits for its MIDI" in r.stderr
+
+
+def test_a_review_with_nothing_below_the_threshold_says_how_to_reach_the_least_sure(tmp_path, sample_dir):
+    out = tmp_path / "out"
+    r = _run("extract", str(sample_dir / "video.mp4"), "--midi", str(sample_dir / "midi.mid"), "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    r = _run("review", str(out), "--out", str(tmp_path / "page.html"), "--threshold", "0")
+    assert r.returncode == 0, r.stderr
+    assert "no note is below confidence 0" in r.stdout and "the least sure note has confidence" in r.stdout
+    assert "--threshold" in r.stdout
