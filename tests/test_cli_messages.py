@@ -75,3 +75,30 @@ def test_a_review_with_nothing_below_the_threshold_says_how_to_reach_the_least_s
     assert r.returncode == 0, r.stderr
     assert "no note is below confidence 0" in r.stdout and "the least sure note has confidence" in r.stdout
     assert "--threshold" in r.stdout
+
+
+def test_a_video_taken_out_leaves_the_next_version_and_stays_in_the_earlier(tmp_path):
+    import polars as pl
+
+    from apfd.dataset import tables as ds
+    from tests.test_contract import make_notes
+    from tests.test_dataset import row
+
+    root = tmp_path / "apfd"
+    ds.commit_build(root, [row("a", "k1"), row("b", "k1")],
+                    [make_notes(3, video_id=["a"] * 3), make_notes(2, video_id=["b"] * 2)], {})
+    catalog = tmp_path / "catalog.yaml"
+    catalog.write_text("videos:\n  - {video_id: a, video: a.mp4, midi: a.mid}\n")
+    (tmp_path / "a.mp4").write_bytes(b"x")
+    (tmp_path / "a.mid").write_bytes(b"x")
+    r = CliRunner().invoke(app, ["remove", "a", "--reason", "licence withdrawn", "--dataset", str(root),
+                                 "--catalog", str(catalog)])
+    assert r.exit_code == 0, r.output
+    assert "removed a (3 notes): version" in r.output and "a still in" in r.output
+    assert pl.read_delta(str(root / "notes"))["video_id"].unique().to_list() == ["b"]
+    assert pl.read_delta(str(root / "videos"))["video_id"].to_list() == ["b"]
+    assert pl.read_delta(str(root / "notes"), version=0).height == 5  # the earlier version keeps it
+    names = [name for _, name in ds.version_names(root)]
+    assert len(names) == 2 and ds.info(root).n_videos == 1
+    r = CliRunner().invoke(app, ["remove", "zz", "--reason", "x", "--dataset", str(root)])
+    assert r.exit_code == 2 and "not in the dataset" in r.output

@@ -176,11 +176,33 @@ def export(out_dir: Annotated[Path, typer.Option("--out", help="empty or new fol
            version: Annotated[Optional[str], typer.Option(help="version name or Delta version (default: latest)")] = None,
            dataset: DatasetOption = None) -> None:
     """Write a plain Parquet snapshot of a version with a dataset card (README.md and its charts)."""
-    from apfd.dataset.card import export_version
-    from apfd.config import settings
-
     from apfd import stop
+    from apfd.config import settings
+    from apfd.dataset.card import export_version
 
     with stop.on_signals():  # SIGTERM / SIGINT: the half-written snapshot folder is removed, one line
         r = export_version(dataset or settings().dataset_dir, version, out_dir)
     out.print(f"exported version {r['name']}: {r['n_notes']} notes of {r['n_videos']} videos -> {r['out']}")
+
+
+@app.command("remove", epilog=examples("apfd remove bach-prelude --reason 'licence withdrawn'",
+                                       "apfd remove take-3 take-4 --dataset data/apfd --reason 'bad recording'"))
+@one_line_errors
+def remove(video_ids: Annotated[list[str], typer.Argument(help="the videos to take out", metavar="VIDEO_ID...")],
+           reason: Annotated[str, typer.Option(help="why, kept in the version's commit metadata")],
+           dataset: DatasetOption = None, catalog: CatalogOption = None) -> None:
+    """Take videos out of the dataset: a new version without their notes and rows (earlier versions keep
+    them). Take them out of the catalog and the inbox too, or the next build adds them back."""
+    from apfd.config import settings
+    from apfd.dataset import tables as ds
+    from apfd.dataset.catalog import load_catalog
+
+    s = settings()
+    name, n_notes = ds.remove_videos(dataset or s.dataset_dir, list(video_ids), reason)
+    out.print(f"removed {', '.join(video_ids)} ({n_notes} notes): version {name}", highlight=False)
+    listed = catalog or (s.catalog_file if s.catalog_file.is_file() else None)
+    if listed is not None:
+        still = sorted({e.video_id for e in load_catalog(Path(listed))} & set(video_ids))
+        if still:
+            err.print(f"{', '.join(still)} still in {listed}: the next build adds them back unless taken out there",
+                      style="yellow", highlight=False)

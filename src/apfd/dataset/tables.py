@@ -163,6 +163,32 @@ def commit_build(root: Path, videos: list[dict], notes: list[pa.Table], metadata
     return None
 
 
+def remove_videos(root: Path, ids: list[str], reason: str) -> tuple[str, int]:
+    """Take videos out of the dataset (a licence withdrawn, a bad recording): one new version without
+    their rows in ``notes`` and ``videos``, the ids and the reason in its commit metadata; earlier
+    versions keep them (Delta time travel). Returns (version name, notes removed)."""
+    from filelock import FileLock
+
+    root = Path(root)
+    if _load(videos_path(root)) is None:
+        raise InputError(f"no dataset at {root}")
+    with FileLock(str(root / ".commit.lock"), timeout=600):
+        for path in (notes_path(root), videos_path(root)):
+            check_intact(path)
+        held = current_keys(root)
+        unknown = sorted(set(ids) - set(held))
+        if unknown:
+            raise InputError(f"not in the dataset at {root}: {', '.join(unknown)} (apfd versions / the videos table "
+                             "list what is)")
+        n_notes = pl.read_delta(str(notes_path(root))).filter(pl.col("video_id").is_in(ids)).height
+        name = next_version_name(root)
+        props = CommitProperties(custom_metadata={"apfd.dataset_version": name, "apfd.videos_removed": json.dumps(ids),
+                                                  "apfd.removal_reason": reason})
+        _replace(notes_path(root), to_delta_notes(NOTES_SCHEMA.empty_table()), ids, props)
+        _replace(videos_path(root), VIDEOS_SCHEMA.empty_table(), ids, props)  # last: the version is complete
+    return name, n_notes
+
+
 def check_intact(path: Path) -> None:
     """Every data file of the table's current version is there (a deleted Parquet file would be
     committed over, and the rows in it lost for good); InputError naming the table and a file."""
