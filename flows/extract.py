@@ -58,6 +58,9 @@ def extract(video: Path, midi: Path, out_dir: Path, video_id: str | None = None,
         return run_video(inputs, params, Path(out_dir)).meta.model_dump()
 
 
+CHART_SPAN_S = 3.0  # the alignment chart's reach either side of the offset found
+
+
 def video_report(result: VideoResult) -> str:
     """Markdown summary for the Prefect UI: what was found and how sure it is."""
     import polars as pl
@@ -70,16 +73,22 @@ def video_report(result: VideoResult) -> str:
     status = df.group_by("status").len().sort("status")
     status_rows = ", ".join(f"{r['status']}: {r['len']}" for r in status.iter_rows(named=True))
     coverage = (ok["confidence"] > 0.5).sum() / max(len(df), 1)
-    curve = meta.alignment.get("curve") or []
+    curve = np.array(meta.alignment.get("curve") or [], dtype=float).reshape(-1, 2)
+    near = curve[np.abs(curve[:, 0] - meta.midi_to_video_offset_s) <= CHART_SPAN_S]  # the peak must show
     chart = ""
-    if curve:
-        xs, ys = zip(*curve)
-        png = curve_png(np.array(xs), np.array(ys), "alignment score per offset (s)", meta.midi_to_video_offset_s)
+    if len(near) >= 2:
+        png = curve_png(near[:, 0], near[:, 1], f"alignment score per offset (s), +-{CHART_SPAN_S:g} s around the peak",
+                        meta.midi_to_video_offset_s)
         chart = f"\n![alignment curve]({data_uri(png)})\n"
+    pairing = meta.alignment.get("pairing") or {}
+    verdict = (f"- the MIDI {'belongs to the video' if pairing.get('verdict') == 'paired' else pairing.get('verdict')}: "
+               f"{100 * (pairing.get('hit_share') or 0):.0f} % of the notes with a fingertip on their key at their "
+               f"onset, {100 * (pairing.get('null_hit_share') or 0):.0f} % with the pitches shuffled\n"
+               if pairing.get("hit_share") is not None else "")
     return (
         f"# {meta.video_id}\n\n"
         f"- {meta.n_notes} notes ({status_rows}); share with confidence > 0.5: {coverage:.1%}\n"
-        f"- offset {meta.midi_to_video_offset_s:+.3f} s by `{meta.alignment_method}`\n"
+        f"- offset {meta.midi_to_video_offset_s:+.3f} s by `{meta.alignment_method}`\n{verdict}"
         f"- keyboard: {meta.keyboard.n_keys} keys from MIDI pitch {meta.keyboard.lowest_pitch}\n"
         f"- both hands seen in {meta.hands.get('both_seen_share', 0):.1%} of {meta.n_frames} frames\n"
         f"- mean log confidence {meta.mean_log_confidence:.3f}\n\n"

@@ -22,18 +22,35 @@ from apfd.flows.build_dataset import build_dataset
 DISCOVERED = "apfd.video.discovered"
 
 
-@flow(name="refresh", flow_run_name="refresh")
+def _now_name(kind: str):
+    """A run name that says when (the UI lists many runs of one flow: ``refresh-2026-12-24-0930``)."""
+    import datetime as dt
+
+    return lambda: f"{kind}-{dt.datetime.now().strftime('%Y-%m-%d-%H%M%S')}"
+
+
+@flow(name="refresh", flow_run_name=_now_name("refresh"))
 def refresh(catalog: Path | None = None, inbox: Path | None = None, dataset: Path | None = None,
             work: Path | None = None, mode: str = "improved", frame_step: int = 1,
             track_every: int | None = None, model_frames: str | None = None) -> dict:
     catalog, inbox, dataset, work = (check_parameter(v, n) for v, n in (
         (catalog, "catalog"), (inbox, "inbox"), (dataset, "dataset"), (work, "work")))
     catalog, inbox = refresh_sources(catalog, inbox)
-    return build_dataset(catalog=catalog, dataset=dataset, work=work, mode=mode, inbox=inbox,
-                         frame_step=frame_step, track_every=track_every, model_frames=model_frames)
+    result = build_dataset(catalog=catalog, dataset=dataset, work=work, mode=mode, inbox=inbox,
+                           frame_step=frame_step, track_every=track_every, model_frames=model_frames)
+    if isinstance(result, dict):  # the refresh's own run tells what it did (the build's run has the details)
+        from prefect.artifacts import create_markdown_artifact
+
+        recomputed = result.get("recomputed") or []
+        create_markdown_artifact(key="apfd-refresh", description="what this refresh did", markdown=(
+            f"# Refresh\n\n- {len(recomputed)} videos new or changed: {', '.join(recomputed) or 'none'}\n"
+            f"- version {result.get('name') or 'none'} ({'committed' if result.get('committed') else 'nothing new committed'})\n"
+            f"- dataset: {result.get('n_videos')} videos, {result.get('n_notes')} notes, {result.get('n_failed')} failed\n"
+            f"- at {result.get('location')}\n"))
+    return result
 
 
-@flow(name="watch-inbox", flow_run_name="watch-inbox")
+@flow(name="watch-inbox", flow_run_name=_now_name("watch-inbox"))
 def watch_inbox(inbox: Path | None = None, dataset: Path | None = None) -> list[str]:
     """Announce inbox videos that the dataset does not hold; returns their ids."""
     log = get_run_logger()

@@ -102,3 +102,32 @@ def test_a_video_taken_out_leaves_the_next_version_and_stays_in_the_earlier(tmp_
     assert len(names) == 2 and ds.info(root).n_videos == 1
     r = CliRunner().invoke(app, ["remove", "zz", "--reason", "x", "--dataset", str(root)])
     assert r.exit_code == 2 and "not in the dataset" in r.output
+
+
+def test_the_video_report_shows_the_peak_and_the_pairing(sample_dir, monkeypatch):
+    """The Prefect UI's artifact of a video: the alignment chart spans +-3 s around the offset (not the
+    whole search), and the pairing test's verdict is said."""
+    import base64
+    import re
+
+    import cv2
+    import numpy as np
+
+    from apfd.flows.extract import CHART_SPAN_S, video_report
+    from apfd.pipeline.params import VideoInputs
+    from apfd.pipeline.run import run_pipeline
+
+    result = run_pipeline(VideoInputs.of(sample_dir / "video.mp4", sample_dir / "midi.mid"))
+    curve = np.array(result.meta.alignment["curve"])
+    assert np.ptp(curve[:, 0]) > 2 * CHART_SPAN_S  # the search spans more than the chart shows
+    from apfd.flows import extract as flow_module
+
+    drawn = []
+    real = flow_module.curve_png
+    monkeypatch.setattr(flow_module, "curve_png", lambda xs, *a, **k: drawn.append(xs) or real(xs, *a, **k))
+    report = video_report(result)
+    assert "the MIDI belongs to the video" in report and "with the pitches shuffled" in report
+    png = base64.b64decode(re.search(r"data:image/png;base64,([A-Za-z0-9+/=]+)", report).group(1))
+    assert cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR) is not None
+    offset = result.meta.midi_to_video_offset_s
+    assert np.abs(drawn[0] - offset).max() <= CHART_SPAN_S and len(drawn[0]) >= 2
