@@ -37,14 +37,21 @@ NULL_WINDOW_S = 4.0  # pitches are shuffled among the notes of each such span
 NULL_DRAWS = 16
 MIN_TESTED_NOTES = 4  # fewer notes inside the video with a hand seen: the pairing is untested
 MIN_EXCESS = 0.5  # hit share must close this share of the gap between the null and 1
+NULL_SATURATED = 0.95  # the shuffled MIDI hits this often: the test has no power
 MAX_CHANCE = 1e-3  # ... and be this unlikely by chance at the null's rate (binomial tail)
 MAX_DRIFT = 0.003  # largest clock-rate difference fitted (0.3 %); a tempo change is not a clock
 WINDOW_S = 4.0
 WINDOW_MIN_NOTES = 6
 WINDOW_RADIUS_S = 0.5  # lags searched per window
 LINE_TOLERANCE_FRAMES = 1  # a window within this of the line is on it (the landmarks' own jitter)
-MAX_MEAN_DEFICIT = 0.015  # mean over windows of the deficit (log-likelihood per note)
-MAX_WINDOW_DEFICIT = 0.25  # one window this far off the line: a passage on another clock
+#: the clock test, in nats per window (a window's deficit times its notes: the log-likelihood ratio of
+#: its own lag against the line). Right pairs measured 0.02 (Bach, 30 windows) to 0.28 (a hard synthetic
+#: case whose one repeating window aliases at the figure's period); takes 0.47 and more, except smooth
+#: rubato under ~0.3 s where the hands rest over the figure's keys (docs/assignment.md)
+MAX_MEAN_EVIDENCE = 0.35  # mean over windows
+MAX_WINDOW_EVIDENCE = 3.0  # one window this sure of another lag: a passage on another clock
+MIN_CLOCK_WINDOWS = 3  # fewer windows: one aliasing window would decide, so the clock is not judged
+NOISE_EVIDENCE = 1.0  # a window's evidence below this leaves its notes' support at 1
 PRIOR_ON_LINE = 0.99  # belief that a window follows the line before its evidence
 NEAR_VIDEO_S = 2.0  # notes this far outside the video are still looked at (the clock's reach)
 
@@ -64,7 +71,8 @@ class Pairing:
     line_offset_s: float = 0.0
     mean_deficit: float | None = None
     max_deficit: float | None = None
-    windows: list[list[float]] = field(default_factory=list)  # [MIDI time, best lag s, deficit]
+    #: [MIDI time, best lag s, deficit per note, evidence (nats: deficit x the window's notes)]
+    windows: list[list[float]] = field(default_factory=list)
     #: what of each the other covers: notes whose onset falls outside the video, and the span of the
     #: video (seconds, video time) from the first to the last note inside it
     notes_outside_video: int = 0
@@ -89,6 +97,11 @@ class Pairing:
     def offsets(self, notes: Notes) -> np.ndarray:
         """[n] each note's MIDI-to-video offset on the fitted line."""
         return self.line_offset_s + self.drift_s_per_s * (notes.onset - self.drift_ref_s)
+
+    @property
+    def mean_evidence(self) -> float | None:
+        """Nats per window that the windows' own lags fit better than the line (the clock test)."""
+        return float(np.mean([w[3] for w in self.windows])) if self.windows else None
 
     @property
     def chance(self) -> float:
@@ -143,7 +156,8 @@ class Pairing:
             "drift_s": r(self.drift_s_per_s * self.span_s),
             "mean_deficit": r(self.mean_deficit),
             "max_deficit": r(self.max_deficit),
-            "windows": [[r(t, 3), r(lag), r(d)] for t, lag, d in self.windows],
+            "mean_evidence": r(self.mean_evidence),
+            "windows": [[r(t, 3), r(lag), r(d), r(e)] for t, lag, d, e in self.windows],
             "notes_outside_video": self.notes_outside_video,
             "video_span_s": self.video_span_s,
         }
@@ -237,6 +251,11 @@ def _check(assigner: FingerAssigner, notes: Notes, offset: float, seed: int, cov
     pairing = Pairing("paired", [], n_inside, hit_share, null_share, null_sd, slope, ref, line_offset,
                       float(deficits.mean()) if len(deficits) else None,
                       float(deficits.max()) if len(deficits) else None, windows, support=support, **coverage)
+    if null_share >= NULL_SATURATED:  # a trill, a held figure: every key is covered whatever the timing
+        pairing.verdict = "untested"
+        pairing.reasons = [f"the hands cover the MIDI's keys whatever its timing ({100 * hit_share:.0f} % on their "
+                           f"key, {100 * null_share:.0f} % with the pitches shuffled): the test cannot tell"]
+        return pairing
     pairing.reasons = _reasons(pairing)
     if pairing.reasons:
         pairing.verdict = "unpaired"
@@ -266,12 +285,13 @@ def _reasons(p: Pairing) -> list[str]:
     if excess is None or excess < MIN_EXCESS:
         reasons.append(f"{100 * p.hit_share:.0f} % of the notes have a fingertip on their key, "
                        f"{100 * p.null_hit_share:.0f} % with the pitches shuffled (the timing says little)")
-    if p.mean_deficit is not None and p.mean_deficit > MAX_MEAN_DEFICIT:
-        reasons.append(f"no single clock fits its timing (parts fit better {p.mean_deficit:.3f} per note "
-                       f"off the line, limit {MAX_MEAN_DEFICIT})")
-    elif p.max_deficit is not None and p.max_deficit > MAX_WINDOW_DEFICIT:
-        t, lag, _ = max(p.windows, key=lambda w: w[2])
-        reasons.append(f"the passage near {t:.0f} s fits {lag:+.2f} s off the others' clock")
+    judged = len(p.windows) >= MIN_CLOCK_WINDOWS
+    if judged and p.mean_evidence > MAX_MEAN_EVIDENCE:
+        reasons.append(f"no single clock fits its timing (its {len(p.windows)} parts fit better off the line, "
+                       f"{p.mean_evidence:.2f} nats each, limit {MAX_MEAN_EVIDENCE})")
+    elif p.windows and max(w[3] for w in p.windows) > MAX_WINDOW_EVIDENCE:
+        t, lag, _, e = max(p.windows, key=lambda w: w[3])
+        reasons.append(f"the passage near {t:.0f} s fits {lag:+.2f} s off the others' clock ({e:.1f} nats)")
     return reasons
 
 
@@ -305,9 +325,8 @@ def _clock(assigner: FingerAssigner, notes: Notes, targets: KeyTargets, offset: 
         per_lag = scores[:, members].mean(axis=1)
         k = int(np.argmax(per_lag))
         deficit = float(per_lag[k] - per_lag[on_line].max())
-        windows.append([float(np.median(notes.onset[members])), float(lags[k]), deficit])
-        # the line's posterior against the window's own lag: the deficit is a per-note log-likelihood ratio
-        if deficit > MAX_MEAN_DEFICIT:  # below it: the landmarks' own noise, no doubt from the clock
-            evidence = min(50.0, deficit * float(members.sum()))
-            support[block == b] = PRIOR_ON_LINE / (PRIOR_ON_LINE + (1 - PRIOR_ON_LINE) * np.exp(evidence))
+        evidence = deficit * float(members.sum())  # the log-likelihood ratio of the window's own lag
+        windows.append([float(np.median(notes.onset[members])), float(lags[k]), deficit, evidence])
+        if evidence > NOISE_EVIDENCE:  # below it: the landmarks' own noise, no doubt from the clock
+            support[block == b] = PRIOR_ON_LINE / (PRIOR_ON_LINE + (1 - PRIOR_ON_LINE) * np.exp(min(50.0, evidence)))
     return slope, ref, line_offset, windows, support
