@@ -75,11 +75,21 @@ VIDEOS_SCHEMA = pa.schema(
 )
 
 
+class KeyboardOrientation(BaseModel):
+    """How the frames are turned to show the keyboard upright (``apfd.keyboard.orientation``):
+    flipped left-right first where ``mirrored``, then turned clockwise by ``rotation_deg``."""
+
+    model_config = ConfigDict(extra="forbid")
+    rotation_deg: float = 0.0
+    mirrored: bool = False
+
+
 class KeyboardInfo(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    corners: list[list[float]] = Field(min_length=4, max_length=4)
+    corners: list[list[float]] = Field(min_length=4, max_length=4)  # pixels of the upright (turned) frame
     n_keys: int
     lowest_pitch: int
+    orientation: KeyboardOrientation = Field(default_factory=KeyboardOrientation)  # absent: upright
     lens: dict[str, Any] | None = None  # radial lens term (apfd.keyboard.geometry.Lens), where fitted
     fit: dict[str, Any] | None = None  # the fit's verification (apfd.keyboard.verify.KeyboardFit)
 

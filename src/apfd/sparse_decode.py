@@ -10,11 +10,15 @@ from pathlib import Path
 
 import numpy as np
 
-from apfd.video import FrameGuard, LazyFrame, check_frame_size, display_rotation, iter_lazy_frames, open_video, upright
+from apfd.keyboard.orientation import Orientation
+from apfd.video import (FrameGuard, LazyFrame, check_frame_size, display_rotation, iter_lazy_frames, open_video, turning,
+                        upright)
 
 
-def iter_needed_frames(path: Path, needed: Callable[[int], bool]) -> Iterator[tuple[int, LazyFrame]]:
-    """Like :func:`iter_lazy_frames`, but a frame that ``needed(index)`` refuses is not decoded
+def iter_needed_frames(path: Path, needed: Callable[[int], bool],
+                       orientation: Orientation | None = None) -> Iterator[tuple[int, LazyFrame]]:
+    """Like :func:`iter_lazy_frames` (frames turned by ``orientation`` where given), but a frame
+    that ``needed(index)`` refuses is not decoded
     where no other frame depends on it (FFmpeg's ``skip_frame`` = non-reference, set packet by
     packet); every frame that is decoded is yielded, the needed ones always.
 
@@ -29,9 +33,10 @@ def iter_needed_frames(path: Path, needed: Callable[[int], bool]) -> Iterator[tu
 
     order = _presentation_order(path)
     if order is None:
-        yield from iter_lazy_frames(path)
+        yield from iter_lazy_frames(path, orientation=orientation)
         return
     guard = FrameGuard(path)
+    turn = turning(orientation)
     with open_video(path) as container:
         vs = container.streams.video[0]
         vs.thread_count = 1
@@ -44,7 +49,7 @@ def iter_needed_frames(path: Path, needed: Callable[[int], bool]) -> Iterator[tu
                 for frame in cc.decode(packet):
                     i = order.get(frame.pts) if frame.pts is not None else None
                     if i is not None:
-                        yield i, LazyFrame(frame, guard.check(frame, i))
+                        yield i, LazyFrame(frame, guard.check(frame, i), turn)
         except av.FFmpegError:  # a damaged stream ends where it breaks, as in iter_lazy_frames
             return
 

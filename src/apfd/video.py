@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from apfd.errors import InputError
+from apfd.keyboard.orientation import Orientation
 
 T = TypeVar("T")
 
@@ -211,13 +212,15 @@ def open_capture(path: Path) -> cv2.VideoCapture:
     return cap if cap.isOpened() else cv2.VideoCapture(str(path))
 
 
-def iter_frames(path: Path, start: int = 0, stop: int | None = None,
-                step: int = 1) -> Iterator[tuple[int, np.ndarray]]:
-    """Yield (frame index, BGR frame) for every ``step``-th frame from ``start`` to ``stop``.
+def iter_frames(path: Path, start: int = 0, stop: int | None = None, step: int = 1,
+                orientation: Orientation | None = None) -> Iterator[tuple[int, np.ndarray]]:
+    """Yield (frame index, BGR frame) for every ``step``-th frame from ``start`` to ``stop``,
+    turned by ``orientation`` (the keyboard's: upright) where it is given.
 
     Frames in between are only grabbed (decoded, not converted to BGR), which
     costs ~60 % of a full read.
     """
+    turn = turning(orientation)
     step = max(1, int(step))
     cap = open_capture(path)
     try:
@@ -233,7 +236,7 @@ def iter_frames(path: Path, start: int = 0, stop: int | None = None,
             ok, frame = cap.read()
             if not ok:
                 return
-            yield i, frame
+            yield i, (frame if turn is None else turn.apply(frame))
             i += 1
     finally:
         cap.release()
@@ -246,19 +249,22 @@ class LazyFrame:
     docs/speed.md), so the colour conversion of the others is never paid: PyAV decodes a Bach
     frame in ~1.4 ms of CPU against ~2.1 ms decoded and converted by OpenCV. The conversion is
     FFmpeg's swscale with OpenCV's settings (bicubic), so the pixels are the same as OpenCV's.
+    ``turn``: the keyboard's orientation, applied after the display matrix's rotation (None: none).
     """
 
-    __slots__ = ("_frame", "_bgr", "_rotation")
+    __slots__ = ("_frame", "_bgr", "_rotation", "_turn")
 
-    def __init__(self, frame: object, rotation: int = 0) -> None:
+    def __init__(self, frame: object, rotation: int = 0, turn: Orientation | None = None) -> None:
         self._frame: object | None = frame
         self._bgr: np.ndarray | None = None
         self._rotation = rotation
+        self._turn = turn
 
     def bgr(self) -> np.ndarray:
         if self._bgr is None:
-            bgr = _reformatter().reformat(self._frame, format="bgr24", interpolation="BICUBIC").to_ndarray()
-            self._bgr = upright(bgr, self._rotation)
+            bgr = upright(_reformatter().reformat(self._frame, format="bgr24", interpolation="BICUBIC").to_ndarray(),
+                          self._rotation)
+            self._bgr = bgr if self._turn is None else self._turn.apply(bgr)
             self._frame = None
         return self._bgr
 
@@ -280,11 +286,13 @@ def as_bgr(frame: "np.ndarray | LazyFrame") -> np.ndarray:
     return frame.bgr() if isinstance(frame, LazyFrame) else frame
 
 
-def iter_lazy_frames(path: Path, step: int = 1) -> Iterator[tuple[int, LazyFrame]]:
+def iter_lazy_frames(path: Path, step: int = 1,
+                     orientation: Orientation | None = None) -> Iterator[tuple[int, LazyFrame]]:
     """Yield (frame index, :class:`LazyFrame`) for every ``step``-th frame, decoded by PyAV with
     one thread (FFmpeg's pool competes with the models, see :func:`open_capture`).
 
-    Frames come upright (the display matrix's rotation applied). Every decoded frame is held to
+    Frames come upright (the display matrix's rotation applied, then ``orientation``, the
+    keyboard's, where it is given and not the identity). Every decoded frame is held to
     the first one's size and to ``APFD_MAX_PIXELS`` (a stream may change size midway), and a
     stop request (:mod:`apfd.stop`) ends the loop at the next frame.
     """
@@ -294,6 +302,7 @@ def iter_lazy_frames(path: Path, step: int = 1) -> Iterator[tuple[int, LazyFrame
 
     step = max(1, int(step))
     guard = FrameGuard(path)
+    turn = turning(orientation)
     with open_video(path) as container:
         vs = container.streams.video[0]
         vs.thread_count = 1
@@ -302,9 +311,14 @@ def iter_lazy_frames(path: Path, step: int = 1) -> Iterator[tuple[int, LazyFrame
                 stop.check()
                 rotation = guard.check(frame, i)
                 if i % step == 0:
-                    yield i, LazyFrame(frame, rotation)
+                    yield i, LazyFrame(frame, rotation, turn)
         except av.FFmpegError:  # a damaged stream ends where it breaks, as OpenCV's reader does
             return
+
+
+def turning(orientation: Orientation | None) -> Orientation | None:
+    """The orientation to apply to decoded frames, None where there is nothing to do (upright)."""
+    return orientation if orientation is not None and not orientation.is_identity else None
 
 
 def open_video(path: Path):

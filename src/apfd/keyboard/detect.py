@@ -1,28 +1,44 @@
-"""Detect the keyboard: the driver that runs the steps and rejects what is not a keyboard.
+"""Detect the keyboard whichever way the camera shows it: the driver.
 
-Frames are combined, the black-key row found, the homography fitted and refitted,
-the edges and ends measured, the result checked for plausibility, and the keys named.
+Frames are combined (per-pixel median) and the keyboard is looked for in the combined image turned
+each way a camera can show it (``Orientation``: four quarter turns, each mirrored or not, and the
+frame's dominant edge angle for a keyboard at 20-45°), each by the upright detector
+(``apfd.keyboard.upright``). Each turn is judged by the layout's own evidence: only the far end up
+gives black keys that start at the back edge (the other turns find no keyboard), and only the
+unmirrored view puts the instrument's ends (A0 and C8 on an 88) where the image ends, so a
+mirrored reading is an odd run of keys or an instrument shifted past the seen ends. The best turn
+must beat every other by the layout margin, else the orientation is not settled and the fit is
+unreliable.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from apfd.errors import NoKeyboardError
-from apfd.keyboard.edges import refine_back, refine_front
-from apfd.keyboard.extent import Extent, find_extent, key_brightness
-from apfd.keyboard.fit import fit_homography, refit_on_gaps, to_image
-from apfd.keyboard.geometry import KeyboardGeometry, Lens
-from apfd.keyboard.layout import choose_layout
-from apfd.keyboard.pattern import BLACK_CENTRES
-from apfd.keyboard.rectified import PROVISIONAL_BLACK, Rectified, rectify
-from apfd.keyboard.rows import KeyRow, find_key_row
-from apfd.keyboard.verify import check, make_fit, verify_fit
+from apfd.keyboard.geometry import KeyboardGeometry
+from apfd.keyboard.layout import INSTRUMENTS, MARGIN, playable
+from apfd.keyboard.orientation import Orientation
+from apfd.keyboard.upright import detect_upright
+from apfd.keyboard.verify import check
 from apfd.sparse_decode import cheap_sample_indices, keyframe_indices, read_frames
 from apfd.video import VideoInfo, probe
+
+#: The turns tried, each with its mirror image (the same view flipped), pair by pair until one
+#: gives keys the image bears out: an upright video pays for its mirror's look only (~0.15 s on Bach).
+QUARTER_PAIRS: tuple[tuple[Orientation, Orientation], ...] = (
+    (Orientation(0), Orientation(0, True)),
+    (Orientation(180), Orientation(180, True)),
+    (Orientation(90), Orientation(270, True)),
+    (Orientation(270), Orientation(90, True)),
+)
+#: below this dominant edge angle (degrees) the quarter turns already hold the keyboard upright
+#: (the upright detector takes ~15°)
+MIN_ANGLE = 10.0
 
 
 def combine_frames(frames: list[np.ndarray]) -> np.ndarray:
@@ -38,118 +54,90 @@ def combine_frames(frames: list[np.ndarray]) -> np.ndarray:
 
 def detect_keyboard(frames: list[np.ndarray], pitch_range: tuple[int, int] | None = None,
                     allow_unreliable: bool = False) -> KeyboardGeometry:
-    """Find the keyboard in frames of one video (fixed camera), name its keys and verify the fit.
+    """Find the keyboard in frames of one video (fixed camera), whichever way the camera shows it,
+    name its keys and verify the fit; the geometry is in the frames turned by its ``orientation``.
 
     Raises ``NoKeyboardError`` where there is no keyboard and ``KeyboardFitError`` where the
     fit is unreliable (unless ``allow_unreliable``: then ``geometry.fit`` says so)."""
-    n = len(frames)
-    grey = combine_frames(frames)
-    row = find_key_row(grey)
-    if row is None:
-        raise NoKeyboardError(f"no keyboard found in {n} sampled frames")
-    first = fit_homography(grey, row)
-    if first is None:
-        raise NoKeyboardError(f"no keyboard found in {n} sampled frames")
-    hmat, lens = first
-    umin, umax = float(row.u_centre.min()), float(row.u_centre.max())
-    extra = max(2.0, 57.0 - (umax - umin)) + 2.0  # no keyboard has more than 57 white keys
-    u_range, v_range = (umin - extra, umax + extra), (-0.4, 2.0)
-    rect, back, front, ext = _measure(grey, hmat, lens, row, u_range, v_range)
-    # refit on the white-key gaps (and a lens term where the key row is bent) until the
-    # keyboard's extent stops growing: a bent row's ends are only reached once it is modelled
-    for i in range(4):
-        better = refit_on_gaps(hmat, rect, ext, back, front, lens, frame=(grey.shape[1], grey.shape[0]))
-        if better is None:
-            break
-        hmat, lens = better
-        prev = ext
-        rect, back, front, ext = _measure(grey, hmat, lens, row, u_range, v_range)
-        if lens is None or (ext.left, ext.right) == (prev.left, prev.right):
-            break
-    black_ratio = (PROVISIONAL_BLACK - back) / max(front - back, 1e-6)
-    # at least a few white keys, at most the 97 keys (57 white) of the largest pianos, and
-    # black keys about 0.65 as long as the white ones (0.64..0.69 measured on real keyboards)
-    if not (3 <= ext.right - ext.left <= 57 and 0.5 <= black_ratio <= 0.8):
-        raise NoKeyboardError(f"no keyboard found in {n} sampled frames")
-    if not _looks_like_keys(rect, row, back, front):
-        raise NoKeyboardError(f"no keyboard found in {n} sampled frames")
-    if not _plausible_quad(_quad(hmat, lens, ext.left, ext.right, back, front), ext.right - ext.left):
-        raise NoKeyboardError(f"no keyboard found in {n} sampled frames")
-    inner = [key_brightness(rect, j, back, front)[0] for j in range(ext.left, ext.right)]
-    layout, origin, choice = choose_layout(ext, pitch_range, _evidence(rect, ext, inner, back, front))
-    white_ref = float(np.median(inner))
-    fit = make_fit(verify_fit(rect, layout, origin, back, front, PROVISIONAL_BLACK, white_ref), choice)
-    corners = _quad(hmat, lens, origin, origin + layout.n_white, back, front)
-    geo = KeyboardGeometry(corners, layout, lens, fit)
-    check(fit, allow_unreliable)
+    geo = find_oriented(combine_frames(frames), len(frames), pitch_range)
+    check(geo.fit, allow_unreliable)
     return geo
 
 
-def _quad(hmat: np.ndarray, lens: Lens | None, left: float, right: float, back: float, front: float) -> np.ndarray:
-    quad = np.array([[left, back], [right, back], [right, front], [left, front]], np.float64)
-    return to_image(quad, hmat, lens)
+def find_oriented(grey: np.ndarray, n: int, pitch_range: tuple[int, int] | None = None) -> KeyboardGeometry:
+    """The keyboard in the orientation its evidence chooses (see the module's docstring)."""
+    found: list[KeyboardGeometry] = []
+    for pair in _pairs(grey):
+        found += _look(grey, n, pitch_range, pair)
+        if any(g.fit.lattice_holds for g in found):  # the keys are there: only their naming may be in doubt
+            break
+    if not found:
+        raise NoKeyboardError(f"no keyboard found in {n} sampled frames")
+    return _choose(found, pitch_range)
 
 
-def _evidence(rect: Rectified, ext: Extent, inner: list[float], back: float, front: float):
-    """Evidence that pattern slot ``j`` holds a white key: 1 clear, 0 none, None off the frame.
-
-    Brightness is judged against the nearest keys inside the measured extent (light falls
-    off towards the ends), and the black keys the pattern puts beside the slot must be there.
-    """
-    from apfd.keyboard.extent import _black_present
-    from apfd.keyboard.pattern import black_between
-
-    def ev(j: int) -> float | None:
-        bright, vis = key_brightness(rect, j, back, front)
-        if vis < 0.5:
-            return None
-        k = int(np.clip(j, ext.left, ext.right - 1)) - ext.left
-        near = inner[max(0, k - 2): k + 3]
-        ref = float(np.median(near)) if near else float(np.median(inner))
-        if ref <= 0:
-            return None
-        e = float(np.clip((bright / ref - 0.35) / 0.4, 0.0, 1.0))
-        for b in (black_between(j), black_between(j + 1)):
-            if b is not None and not _black_present(rect, b, back, PROVISIONAL_BLACK, ref):
-                e *= 0.3
-        return e
-
-    return ev
+def _look(grey: np.ndarray, n: int, pitch_range: tuple[int, int] | None,
+          turns: tuple[Orientation, ...]) -> list[KeyboardGeometry]:
+    out = []
+    h, w = grey.shape
+    fill = float(np.median(grey))  # an angled turn's empty canvas: neither key nor gap
+    for o in turns:
+        try:
+            geo = detect_upright(o.apply(grey, fill), n, pitch_range, o, o.outside(w, h))
+        except NoKeyboardError:
+            continue
+        # a turned view is a keyboard only where the image bears its lattice out (stripes turned
+        # over can pass the upright detector's shape tests)
+        if o.is_identity or geo.fit.lattice_holds:
+            out.append(geo)
+    return out
 
 
-def _measure(grey: np.ndarray, hmat: np.ndarray, lens: Lens | None, row: KeyRow, u_range: tuple[float, float],
-             v_range: tuple[float, float]) -> tuple[Rectified, float, float, Extent]:
-    """Rectify with ``hmat`` (and the lens) and find the back edge, the front edge and the two ends."""
-    rect = rectify(grey, hmat, u_range, v_range, lens)
-    back = refine_back(rect, row)
-    front = refine_front(rect, row, back)
-    return rect, back, front, find_extent(rect, row, back, front, PROVISIONAL_BLACK)
+def _choose(found: list[KeyboardGeometry], pitch_range: tuple[int, int] | None) -> KeyboardGeometry:
+    """A reliable fit before an unreliable one (and one whose lattice holds before one whose
+    does not), a layout that holds the piece's range before one
+    that does not, then the fewest keys mispredicted. A rival turn as good (within the layout
+    margin; an odd run of keys, whose prior is in its score, must be better) leaves the orientation
+    unsettled: a reason of the best's fit (one end cut by the frame and no range to tell)."""
+    span = playable(pitch_range)
+
+    def holds(g: KeyboardGeometry) -> bool:
+        return span is None or (g.layout.contains(span[0]) and g.layout.contains(span[1]))
+
+    pool = [g for g in found if g.fit.reliable] or [g for g in found if g.fit.lattice_holds] or found
+    pool = [g for g in pool if holds(g)] or pool
+    pool.sort(key=lambda g: g.fit.layout_score)
+    best = pool[0]
+    rivals = [g for g in pool[1:] if g.fit.layout_score < best.fit.layout_score + (0.0 if _odd(g) else MARGIN)]
+    if rivals:
+        best.fit.reasons.append(f"the orientation is not settled: the keys read as well "
+                                f"{best.orientation.describe()} as {rivals[0].orientation.describe()}")
+    return best
 
 
-def _plausible_quad(c: np.ndarray, n_white: int) -> bool:
-    """A keyboard seen from above: convex, near-parallel front and back, keys longer than wide."""
-    if not cv2.isContourConvex(c.astype(np.float32).reshape(-1, 1, 2)):
-        return False
-    back, front = np.linalg.norm(c[1] - c[0]), np.linalg.norm(c[2] - c[3])
-    left, right = np.linalg.norm(c[3] - c[0]), np.linalg.norm(c[2] - c[1])
-    if not 0.75 < back / front < 1.33 or not 0.6 < left / right < 1.67:
-        return False
-    key_aspect = 0.5 * (left + right) / (0.5 * (back + front) / n_white)
-    return 2.5 < key_aspect < 14.0
+def _odd(g: KeyboardGeometry) -> bool:
+    """Whether both ends were seen and the keys between are no instrument's (an odd run)."""
+    return g.fit.decided_by.startswith("both ends") and (g.n_keys, g.lowest_pitch) not in INSTRUMENTS
 
 
-def _looks_like_keys(rect: Rectified, row: KeyRow, back: float, front: float) -> bool:
-    """White keys must be clearly brighter than the black keys between them."""
-    lo, hi = int(np.floor(row.u_centre.min())), int(np.ceil(row.u_centre.max()))
-    white = np.median([key_brightness(rect, j, back, front)[0] for j in range(lo, hi)])
-    bl = PROVISIONAL_BLACK - back
-    dark = []
-    for k in row.index:
-        c = 7.0 * (k // 5) + BLACK_CENTRES[k % 5]
-        p, v = rect.patch(c - 0.12, c + 0.12, back + 0.2 * bl, back + 0.7 * bl)
-        if v.any():
-            dark.append(float(np.median(p[v])))
-    return bool(dark) and white > 20 and float(np.median(dark)) < 0.6 * white
+def dominant_angle(grey: np.ndarray) -> float:
+    """The image's dominant edge direction modulo 90° (degrees, -45..45, clockwise): a keyboard's
+    long edges and key gaps, weighted by gradient strength."""
+    small = cv2.resize(grey, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA).astype(np.float32)
+    gx, gy = cv2.Sobel(small, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(small, cv2.CV_32F, 0, 1, ksize=3)
+    mag2 = gx * gx + gy * gy
+    z = (mag2 * np.exp(4j * np.arctan2(gy, gx))).sum()
+    return float(np.degrees(np.angle(z)) / 4.0)
+
+
+def _pairs(grey: np.ndarray) -> Iterator[tuple[Orientation, Orientation]]:
+    """The quarter turns, then (only if asked for: the angle costs a pass over the image) the
+    turns that bring the dominant edge angle upright where it is not already near."""
+    yield from QUARTER_PAIRS
+    a = dominant_angle(grey)
+    if abs(a) >= MIN_ANGLE:
+        for q in (0, 90, 180, 270):
+            yield Orientation(q - a), Orientation(a - q, True)
 
 
 def detect_keyboard_in_video(path: Path, n_frames: int = 24, seed: int = 0,

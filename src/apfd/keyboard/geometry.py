@@ -20,6 +20,8 @@ from functools import cached_property
 import cv2
 import numpy as np
 
+from apfd.keyboard.orientation import Orientation
+
 #: Index of each pitch class among the white keys of its octave (None = black).
 _WHITE_INDEX = (0, None, 1, None, 2, 3, None, 4, None, 5, None, 6)
 BLACK_LENGTH = 0.63  # black key length / white key length (~95 mm / 150 mm)
@@ -189,14 +191,16 @@ class Lens:
 class KeyboardGeometry:
     """A keyboard found in an image: its quad, its layout and the homography.
 
-    ``corners`` are image pixels in the order top-left, top-right, bottom-right,
-    bottom-left, where *top* is the far end of the keys.
+    ``corners`` are pixels of the frame turned by ``orientation`` (the frame itself when the
+    camera shows the keyboard upright), in the order top-left, top-right, bottom-right,
+    bottom-left, where *top* is the far end of the keys and *left* the low end.
     """
 
     corners: np.ndarray
     layout: KeyboardLayout = field(default_factory=KeyboardLayout)
     lens: Lens | None = None  # radial distortion, when the key row is measurably bent
     fit: object | None = field(default=None, compare=False)  # apfd.keyboard.verify.KeyboardFit
+    orientation: Orientation = field(default_factory=Orientation)  # how the frames are turned upright
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "corners", np.asarray(self.corners, dtype=np.float64).reshape(4, 2))
@@ -243,12 +247,13 @@ class KeyboardGeometry:
         return {p: self.to_image(_subdivide(self.layout.polygon(p))) for p in self.layout.pitches}
 
     def to_json(self) -> dict:
-        """``video.json``'s ``keyboard``: corners, size, lowest pitch, and the lens and the fit's
-        verification where there are."""
+        """``video.json``'s ``keyboard``: corners, size, lowest pitch, orientation, and the lens and
+        the fit's verification where there are."""
         out = {
             "corners": [[round(float(x), 2), round(float(y), 2)] for x, y in self.corners],
             "n_keys": self.n_keys,
             "lowest_pitch": self.lowest_pitch,
+            "orientation": self.orientation.to_json(),
         }
         if self.lens is not None:
             out["lens"] = self.lens.to_json()
@@ -261,7 +266,8 @@ class KeyboardGeometry:
         """The geometry back from ``to_json`` (the fit record stays a dict: it is a report)."""
         lens = Lens.from_json(d["lens"]) if d.get("lens") else None
         return cls(np.array(d["corners"], dtype=np.float64),
-                   KeyboardLayout(int(d["lowest_pitch"]), int(d["n_keys"])), lens, d.get("fit"))
+                   KeyboardLayout(int(d["lowest_pitch"]), int(d["n_keys"])), lens, d.get("fit"),
+                   Orientation.from_json(d.get("orientation")))
 
 
 def _subdivide(poly: np.ndarray, n: int = 4) -> np.ndarray:

@@ -25,7 +25,7 @@ _WHITE_SEMITONE = np.array([0, 2, 4, 5, 7, 9, 11])
 #: The instruments that exist: (keys, lowest pitch).
 INSTRUMENTS = ((88, 21), (76, 28), (73, 28), (61, 36), (49, 36), (49, 48), (37, 48), (25, 48))
 _ODD_SIZE = 1.5  # prior cost of a run of keys that is no instrument's
-_MARGIN = 1.0  # a layout wins when the runner-up mispredicts at least one key more
+MARGIN = 1.0  # a layout wins when the runner-up mispredicts at least one key more
 
 
 def _white_pitch(j: int, octave_shift: int) -> int:
@@ -103,7 +103,7 @@ def choose_layout(ext: Extent, pitch_range: tuple[int, int] | None,
         return pitch_range is None or (lay.lowest_pitch <= pitch_range[0] and pitch_range[1] <= lay.highest_pitch)
 
     # the image decides: all layouts within the margin of the best are still in play
-    close = [c for c in cands if c[0] < best_img + _MARGIN]
+    close = [c for c in cands if c[0] < best_img + MARGIN]
     if cut:
         pick, decided = _name_cut_run(close, ext, pitch_range, reasons)
     else:
@@ -113,7 +113,7 @@ def choose_layout(ext: Extent, pitch_range: tuple[int, int] | None,
         pick = pool[0]
         # rivals: other instruments as good (an odd run must be better: its prior is in its cost)
         same = [c for c in pool if (c[1], c[2]) != (pick[1], pick[2])
-                and (c[0] < pick[0] + _MARGIN if c[3] == "instrument" else c[0] < pick[0])]
+                and (c[0] < pick[0] + MARGIN if c[3] == "instrument" else c[0] < pick[0])]
         decided = "both ends"
         if in_range and len(in_range) < len(close):
             decided = "both ends + pitch range"

@@ -59,6 +59,13 @@ class KeyboardFit:
         return not self.reasons
 
     @property
+    def lattice_holds(self) -> bool:
+        """Whether the image bears the lattice out: enough of its black keys found, few keys
+        contradicting it (whatever the naming's doubts)."""
+        return not (self.black_expected and self.black_matched < MIN_MATCHED_SHARE * self.black_expected) \
+            and self.contradictions <= max(MAX_CONTRADICTIONS, 0.1 * self.black_expected)
+
+    @property
     def verdict(self) -> str:
         return "reliable" if self.reliable else ("unreliable (allowed)" if self.allowed_unreliable else "unreliable")
 
@@ -186,7 +193,7 @@ def make_fit(res: dict, choice: dict) -> KeyboardFit:
     if fit.black_expected and fit.black_matched < MIN_MATCHED_SHARE * fit.black_expected:
         fit.reasons.append(f"only {fit.black_matched} of {fit.black_expected} black keys found where the "
                            f"lattice puts them")
-    if fit.contradictions > max(MAX_CONTRADICTIONS, 0.1 * fit.black_expected):
+    if fit.contradictions > max(MAX_CONTRADICTIONS, 0.1 * fit.black_expected):  # as in lattice_holds
         fit.reasons.append(f"{fit.contradictions} keys contradict the lattice (black predicted on white "
                            f"or dark where it predicts white)")
     if np.isfinite(fit.black_worst) and fit.black_worst > MAX_WORST_BLACK:

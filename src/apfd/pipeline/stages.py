@@ -103,12 +103,13 @@ def survey_hands(info: VideoInfo, keyboard: KeyboardGeometry, frame_step: int, t
     stage = "hands-survey" if planned else "hands"
     report = (lambda done: progress(stage, done, info.n_frames)) if progress else None
     if planned:
-        frames = prefetch(iter_needed_frames(info.path, _nothing), depth=_queue_depth(info))
+        frames = prefetch(iter_needed_frames(info.path, _nothing, keyboard.orientation), depth=_queue_depth(info))
         with _opencv_threads(1):
             survey = track_video(frames, info.n_frames, keyboard, progress=report, params=survey_params(tracker))
         survey.sampling["survey"] = True
         return survey
-    frames = prefetch(iter_lazy_frames(info.path, step=frame_step), depth=_queue_depth(info))
+    frames = prefetch(iter_lazy_frames(info.path, step=frame_step, orientation=keyboard.orientation),
+                      depth=_queue_depth(info))
     with _opencv_threads(1):
         track = track_video(frames, info.n_frames, keyboard, progress=report, params=tracker, spacing=frame_step)
     track.glimpses = None  # the hands' patches serve a survey's press looks only (not kept in the cache)
@@ -129,7 +130,8 @@ def track_hands(info: VideoInfo, keyboard: KeyboardGeometry, notes: Notes, surve
     onset = np.rint((notes.onset + survey_alignment.offset) * info.fps).astype(np.int64)
     plan = press_plan(survey, keyboard, onset, notes.pitch, tracker)
     report = (lambda done: progress("hands", done, info.n_frames)) if progress else None
-    frames = prefetch(iter_needed_frames(info.path, plan.__contains__), depth=_queue_depth(info))
+    frames = prefetch(iter_needed_frames(info.path, plan.__contains__, keyboard.orientation),
+                      depth=_queue_depth(info))
     with _opencv_threads(1):
         return planned_pass(frames, plan, survey, tracker, progress=report)
 

@@ -341,7 +341,10 @@ def standard_cases(size: tuple[int, int] = (960, 540)) -> list[StressCase]:
         replace(base, name="dim shadowed ends", dim_ends=0.6, seed=10),
         replace(base, name="vignetting + barrel + dim ends", vignette=0.5, lens_k=0.06, dim_ends=0.4, seed=11),
         replace(base, name="left end cut by the frame", cut="left", cut_keys=6.4, seed=12),
-        replace(base, name="right end cut by the frame", cut="right", cut_keys=9.6, seed=13),
+        # one end cut: its mirror image reads as another instrument's end (A0 as G7), so the piece's
+        # range tells the two apart
+        replace(base, name="right end cut by the frame, MIDI 24-88", cut="right", cut_keys=9.6, seed=13,
+                pitch_range=(24, 88)),
         replace(base, name="61 keys, right end cut, MIDI 38-80", n_keys=61, lowest=36, cut="right", cut_keys=5.5,
                 seed=14, pitch_range=(38, 80)),
         replace(base, name="lit keys (effects)", lit=10, n_frames=9, seed=15),
