@@ -104,17 +104,26 @@ def keyboard(source: Annotated[Path, typer.Argument(help="a video or an image")]
              allow_unreliable_keyboard: Annotated[bool, typer.Option(
                  "--allow-unreliable-keyboard", help="print a fit that fails verification (marked)")] = False,
              ) -> None:
-    """Print the keyboard's corners, size, lowest pitch, the fit's verification and every key's
-    polygon as JSON (the fit's summary on stderr)."""
-    from apfd.keyboard.detect import detect_keyboard, detect_keyboard_in_video
+    """Print the keyboard's corners, size, lowest pitch, orientation, the fit's verification and
+    every key's polygon as JSON (the fit's summary on stderr). Corners and polygons are pixels of
+    the upright frame (the input turned by ``orientation``). A still is printed whatever the
+    verdict: where the fit is unreliable (most often both ends cut: the octave is unknown), with
+    ``lowest_pitch`` and each key's ``pitch`` null, its pitch class, ``reliable`` false and the
+    reasons; a video's unreliable fit is an error, as in ``apfd extract``."""
+    from apfd.keyboard.detect import combine_frames, detect_keyboard_in_video, find_oriented
     from apfd.keyboard.draw import draw_keyboard
+    from apfd.keyboard.geometry import NOTE_NAMES
+    from apfd.keyboard.verify import check
     from apfd.video import check_file, load_image
 
     check_file(source, "input")
     image_suffixes = {".png", ".jpg", ".jpeg", ".bmp", ".webp"}
-    if source.suffix.lower() in image_suffixes:
+    still = source.suffix.lower() in image_suffixes
+    if still:
         frame = load_image(source)
-        geometry = detect_keyboard([frame], allow_unreliable=allow_unreliable_keyboard)
+        geometry = find_oriented(combine_frames([frame]), 1)  # judged below: a still is printed anyway
+        if allow_unreliable_keyboard:
+            check(geometry.fit, allow_unreliable=True)  # marks the fit: names printed
     else:
         from apfd.sparse_decode import read_frames
         from apfd.video import probe
@@ -124,10 +133,19 @@ def keyboard(source: Annotated[Path, typer.Argument(help="a video or an image")]
     if debug_image:
         import cv2
 
-        cv2.imwrite(str(debug_image), draw_keyboard(frame, geometry))
-    if geometry.fit is not None:
-        err.print(f"keyboard: {geometry.n_keys} keys from {geometry.lowest_pitch}, fit {geometry.fit.summary()}",
-                  markup=False, highlight=False)
-    keys = [{"pitch": p, "polygon": [[round(float(x), 1), round(float(y), 1)] for x, y in poly]}
+        cv2.imwrite(str(debug_image), draw_keyboard(geometry.orientation.apply(frame), geometry))
+    fit = geometry.fit
+    reliable = fit is None or fit.reliable
+    if fit is not None:
+        err.print(f"keyboard: {geometry.n_keys} keys from {geometry.lowest_pitch}, {geometry.orientation.describe()}, "
+                  f"fit {fit.summary()}", markup=False, highlight=False)
+    named = reliable or allow_unreliable_keyboard  # key names need a fit the image bears out
+    out = {**geometry.to_json(), "reliable": reliable}
+    if not reliable:
+        out["reasons"] = list(fit.reasons)
+    if not named:
+        out["lowest_pitch"] = None
+    keys = [{"pitch": p if named else None, "pitch_class": NOTE_NAMES[p % 12],
+             "polygon": [[round(float(x), 1), round(float(y), 1)] for x, y in poly]}
             for p, poly in geometry.key_polygons().items()]
-    print(json.dumps({**geometry.to_json(), "keys": keys}))
+    print(json.dumps({**out, "keys": keys}))

@@ -253,7 +253,8 @@ def render_overlay_arrays(video: Path, keyboard: KeyboardGeometry, landmarks: np
                           crf: int = 23, progress: Callable[[int, int], None] | None = None) -> OverlayResult:
     """Overlay from in-memory results (what ``apfd extract`` holds before writing).
 
-    ``landmarks`` is [n_frames, 2, 21, >=2] in image pixels (NaN unseen) or None.
+    ``landmarks`` is [n_frames, 2, 21, >=2] in image pixels (NaN unseen) or None; the video is drawn
+    as the pipeline saw it, turned by the keyboard's orientation (upright).
     ``out_path`` None writes only the preview and/or clip; ``small_width`` scales those two.
     """
     from apfd.video import iter_frames, probe
@@ -268,9 +269,10 @@ def render_overlay_arrays(video: Path, keyboard: KeyboardGeometry, landmarks: np
     clip_t = presses.busiest_window(clip_seconds, info.duration_s) if clip is not None else None
     clip_range = (range(int(round(clip_t * info.fps)), int(round((clip_t + clip_seconds) * info.fps)))
                   if clip_t is not None else range(0))
-    painter = OverlayPainter(keyboard, (info.height, info.width))
-    full = even_size(info.width, info.height)
-    small = even_size(info.width, info.height, small_width)
+    width, height = keyboard.orientation.size(info.width, info.height)  # drawn on the upright frames
+    painter = OverlayPainter(keyboard, (height, width))
+    full = even_size(width, height)
+    small = even_size(width, height, small_width)
     specs: list[tuple[Path, float, tuple[int, int], int]] = []
     if out_path is not None:
         specs.append((Path(out_path), info.fps, full, crf))
@@ -283,7 +285,7 @@ def render_overlay_arrays(video: Path, keyboard: KeyboardGeometry, landmarks: np
     with _writers(specs) as writers:
         main = writers[0] if out_path is not None else None
         clip_w = writers[-1] if clip is not None else None
-        for i, frame in iter_frames(info.path, 0, stop):
+        for i, frame in iter_frames(info.path, 0, stop, orientation=keyboard.orientation):
             if main is None and i != preview_i and i not in clip_range:
                 continue
             hands = landmarks[i] if landmarks is not None and i < len(landmarks) else None

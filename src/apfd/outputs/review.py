@@ -97,7 +97,8 @@ def review_items(video: Path, keyboard: KeyboardGeometry, landmarks: np.ndarray 
     pitch = {r["note_index"]: int(r["pitch"]) for r in rows}
     images: dict[tuple[int, int], str] = {}
     last = max(wanted, default=-1)
-    for idx, frame in iter_frames(info.path, 0, last + 1) if wanted else ():  # one pass; only crops kept
+    frames = iter_frames(info.path, 0, last + 1, orientation=keyboard.orientation) if wanted else ()
+    for idx, frame in frames:  # one pass, the frames upright as the pipeline saw them; only crops kept
         if idx not in wanted:
             continue
         hands = landmarks[idx] if landmarks is not None and idx < len(landmarks) else None
