@@ -14,6 +14,7 @@ from apfd.errors import ApfdError, NoKeyboardError
 from apfd.keyboard.detect import detect_keyboard
 from apfd.keyboard.evaluate import stress_row
 from apfd.keyboard.geometry import KeyboardGeometry, KeyboardLayout, Lens
+from apfd.keyboard.orientation import Orientation
 from apfd.keyboard.verify import KeyboardFitError
 from apfd.synth.keyboards import distort_points, render_scene, standard_cases
 
@@ -75,3 +76,15 @@ def test_lens_round_trip() -> None:
 
 def test_fit_error_is_an_apfd_error() -> None:
     assert issubclass(KeyboardFitError, ApfdError)
+
+
+TURNED = [("barrel lens", Orientation(180, True)), ("left end cut by the frame", Orientation(90)),
+          ("640x360 barrel + rotation 8", Orientation(40)), ("perspective + rotation 10", Orientation(20, True))]
+
+
+@pytest.mark.parametrize("name,turn", TURNED, ids=[f"{n} / {t.describe()}" for n, t in TURNED])
+def test_stress_scene_turned(name: str, turn: Orientation) -> None:
+    """Scenes as turned and mirrored cameras show them (all of them: scripts/keyboard_stress.py --turns)."""
+    case = next(c for c in CASES if c.name == name)
+    row = stress_row(render_scene(case), turn=turn)
+    assert row["ok"] and row["verdict"] == "reliable", row

@@ -165,3 +165,26 @@ def test_performance_turned_and_mirrored_gives_the_upright_fingering(tmp_path) -
     for name in ("far-side", "mirrored"):
         assert abs(results[name][0] - acc) <= 0.01, results
         assert abs(results[name][1] - offset) <= 1.0 / fps + 1e-6, results
+
+
+def test_every_frame_reader_turns_the_frames_upright(tmp_path) -> None:
+    """The tracker's readers (lazy, needed-only) and OpenCV's (overlay, review page) all give the
+    frames turned by the keyboard's orientation, and the frames themselves when it is upright."""
+    from apfd.sparse_decode import iter_needed_frames
+    from apfd.synth.render import RenderOptions
+    from apfd.synth.sample import render_sample
+    from apfd.video import as_bgr, iter_frames, iter_lazy_frames
+
+    render_sample(tmp_path, seed=5, seconds=0.4, options=RenderOptions(width=160, height=96))
+    video = tmp_path / "video.mp4"
+    plain = [f for _, f in iter_frames(video)]
+    turn = Orientation(90, True)
+    for frames in (iter_frames(video, orientation=turn), iter_lazy_frames(video, orientation=turn),
+                   iter_needed_frames(video, lambda i: True, turn)):
+        got = [as_bgr(f) for _, f in frames]
+        assert len(got) == len(plain)
+        for g, p in zip(got, plain):
+            assert g.shape == (160, 96, 3)
+            assert np.abs(g.astype(int) - turn.apply(p).astype(int)).mean() < 2.0  # PyAV vs OpenCV colour
+    same = [as_bgr(f) for _, f in iter_lazy_frames(video, orientation=Orientation())]
+    assert all(g.shape == (96, 160, 3) for g in same)

@@ -19,8 +19,13 @@ Modules, in pipeline order (import them by name; this package re-exports nothing
 
 - ``geometry``: ``KeyboardGeometry`` / ``KeyboardLayout`` / ``Lens``, the result: the quad,
   the key names, the lens and the homography to rectified coordinates; what other stages use.
+- ``orientation``: ``Orientation``, how the frames are turned so that the keyboard is upright
+  (quarter turns, mirrored, an angle); applied to every frame the pipeline decodes.
 - ``detect``: the driver, ``detect_keyboard`` (frames) and ``detect_keyboard_in_video``;
-  combines frames, runs the steps below and rejects what is not a keyboard.
+  combines frames, looks for the keyboard in each orientation and keeps the one the evidence
+  chooses (an unsettled one is an unreliable fit).
+- ``upright``: the keyboard of an image that shows it upright: runs the steps below and rejects
+  what is not a keyboard.
 - ``pattern``: the black-key pattern of an octave and the 1-D match of blob positions to it.
 - ``rows``: the black-key row in the combined image (dark blobs on two lines, matched to the pattern).
 - ``rectified``: the image resampled in rectified key coordinates, where the later steps measure.

@@ -16,6 +16,7 @@ import numpy as np
 from apfd.errors import NoKeyboardError
 from apfd.keyboard.detect import detect_keyboard, detect_keyboard_in_video
 from apfd.keyboard.geometry import KeyboardGeometry
+from apfd.keyboard.orientation import Orientation
 from apfd.video import load_image
 
 
@@ -142,17 +143,22 @@ def evaluate_video(path: Path, meta: dict, n_frames: int = 24, seed: int = 0) ->
     return out
 
 
-def stress_row(scene, detect=None) -> dict:
+def stress_row(scene, detect=None, turn: Orientation | None = None) -> dict:
     """Score a detector on one ``apfd.synth.keyboards`` scene: size and lowest pitch, worst key-centre
-    error (local white-key widths) over the keys both name, and the verdict (or the error raised)."""
+    error (local white-key widths) over the keys both name, and the verdict (or the error raised).
+    ``turn``: the scene as a camera turned that way shows it (black beyond an angled frame); the
+    orientation found must undo it (``orientation_ok``) and the truth is carried into the upright frame."""
     from apfd.errors import ApfdError
 
     case = scene.case
     detect = detect or (lambda frames, pr: detect_keyboard(frames, pr))
+    turn = turn or Orientation()
+    frames = [turn.apply(f) for f in scene.frames]
     t0 = time.perf_counter()
-    row = {"case": case.name, "size": f"{case.size[0]}x{case.size[1]}", "expect": case.expect}
+    row = {"case": case.name, "size": f"{case.size[0]}x{case.size[1]}", "expect": case.expect,
+           "turn": turn.describe()}
     try:
-        geo = detect(scene.frames, case.pitch_range)
+        geo = detect(frames, case.pitch_range)
     except ApfdError as exc:
         row.update(found=None, error=str(exc), seconds=time.perf_counter() - t0)
         row["ok"] = case.expect == "error"
@@ -161,22 +167,35 @@ def stress_row(scene, detect=None) -> dict:
     row["found"] = f"{geo.n_keys} from {geo.lowest_pitch}"
     fit = getattr(geo, "fit", None)
     row["verdict"] = fit.verdict if fit is not None else "-"
+    row["orientation"] = geo.orientation.describe()
     if case.expect == "error":
         row.update(ok=False, error="no error raised")
         return row
     want = scene.visible_layout
     row["truth"] = f"{want.n_keys} from {want.lowest_pitch}"
+    # scene pixel -> turned frame -> upright frame found: not mirrored, and the keyboard level
+    # there (within the upright detector's reach) with its far end up
+    h, w = scene.frames[0].shape[:2]
+    to_upright = _affine(geo.orientation, *turn.size(w, h)) @ _affine(turn, w, h)
+    c = geo.corners
+    level = float(np.degrees(np.arctan2(c[1, 1] - c[0, 1], c[1, 0] - c[0, 0])))
+    row["orientation_ok"] = bool(np.linalg.det(to_upright[:2, :2]) > 0 and abs(level) < 20.0 and c[3, 1] > c[0, 1])
     errs = []
     for p in geo.layout.pitches:
         if p not in scene.centres:
             errs.append(np.inf)
             continue
         pt = np.array([[geo.layout.centre_x(p), 0.35 if (p % 12) in (1, 3, 6, 8, 10) else 0.8]])
-        errs.append(float(np.linalg.norm(geo.to_image(pt)[0] - scene.centres[p]) / scene.unit[p]))
+        true = (to_upright @ np.r_[scene.centres[p], 1.0])[:2]
+        errs.append(float(np.linalg.norm(geo.to_image(pt)[0] - true) / scene.unit[p]))
     row["worst_key_err"] = float(max(errs)) if errs else np.inf
     row["layout_ok"] = (geo.n_keys, geo.lowest_pitch) == (want.n_keys, want.lowest_pitch)
-    row["ok"] = bool(row["layout_ok"] and row["worst_key_err"] <= 0.15)
+    row["ok"] = bool(row["layout_ok"] and row["orientation_ok"] and row["worst_key_err"] <= 0.15)
     return row
+
+
+def _affine(o: Orientation, width: int, height: int) -> np.ndarray:
+    return np.vstack([o.matrix(width, height), [0.0, 0.0, 1.0]])
 
 
 def main(argv: list[str]) -> None:
