@@ -81,9 +81,14 @@ def _look(grey: np.ndarray, n: int, pitch_range: tuple[int, int] | None,
     out = []
     h, w = grey.shape
     fill = float(np.median(grey))  # an angled turn's empty canvas: neither key nor gap
+    blank = None
     for o in turns:
+        outside = o.outside(w, h)
+        if outside is not None:  # an angled turn: a frame turned before (black corners) is off the frame too
+            blank = _blank_corners(grey) if blank is None else blank
+            outside |= o.apply(blank.astype(np.uint8) * 255) > 127
         try:
-            geo = detect_upright(o.apply(grey, fill), n, pitch_range, o, o.outside(w, h))
+            geo = detect_upright(o.apply(grey, fill), n, pitch_range, o, outside)
         except NoKeyboardError:
             continue
         # a turned view is a keyboard only where the image bears its lattice out (stripes turned
@@ -98,7 +103,8 @@ def _choose(found: list[KeyboardGeometry], pitch_range: tuple[int, int] | None) 
     does not), a layout that holds the piece's range before one
     that does not, then the fewest keys mispredicted. A rival turn as good (within the layout
     margin; an odd run of keys, whose prior is in its score, must be better) leaves the orientation
-    unsettled: a reason of the best's fit (one end cut by the frame and no range to tell)."""
+    unsettled: a reason of the fit, which is the turn tried first of the two (one end cut by the
+    frame and no range to tell)."""
     span = playable(pitch_range)
 
     def holds(g: KeyboardGeometry) -> bool:
@@ -106,18 +112,30 @@ def _choose(found: list[KeyboardGeometry], pitch_range: tuple[int, int] | None) 
 
     pool = [g for g in found if g.fit.reliable] or [g for g in found if g.fit.lattice_holds] or found
     pool = [g for g in pool if holds(g)] or pool
-    pool.sort(key=lambda g: g.fit.layout_score)
-    best = pool[0]
-    rivals = [g for g in pool[1:] if g.fit.layout_score < best.fit.layout_score + (0.0 if _odd(g) else MARGIN)]
-    if rivals:
+    best = min(pool, key=lambda g: g.fit.layout_score)
+    rivals = [g for g in pool if g is not best
+              and g.fit.layout_score < best.fit.layout_score + (0.0 if _odd(g) else MARGIN)]
+    if rivals:  # unsettled: the turn tried first (the usual camera) is kept
+        tried = {id(g): i for i, g in enumerate(found)}
+        best, other = sorted([best, rivals[0]], key=lambda g: tried[id(g)])
         best.fit.reasons.append(f"the orientation is not settled: the keys read as well "
-                                f"{best.orientation.describe()} as {rivals[0].orientation.describe()}")
+                                f"{best.orientation.describe()} as {other.orientation.describe()}")
     return best
 
 
 def _odd(g: KeyboardGeometry) -> bool:
     """Whether both ends were seen and the keys between are no instrument's (an odd run)."""
     return g.fit.decided_by.startswith("both ends") and (g.n_keys, g.lowest_pitch) not in INSTRUMENTS
+
+
+def _blank_corners(grey: np.ndarray) -> np.ndarray:
+    """The black corners of a frame that was turned before it was encoded (a rotated recording):
+    black regions that reach the frame's corners. Off the frame, so that keys cut there are cut,
+    not ended (looked for only in angled turns, where such corners arise)."""
+    h, w = grey.shape
+    _, labels = cv2.connectedComponents((grey <= 12).astype(np.uint8), connectivity=4)
+    ids = {int(labels[y, x]) for y, x in ((0, 0), (0, w - 1), (h - 1, 0), (h - 1, w - 1)) if grey[y, x] <= 12}
+    return np.isin(labels, list(ids)) if ids else np.zeros((h, w), bool)
 
 
 def dominant_angle(grey: np.ndarray) -> float:
