@@ -145,9 +145,10 @@ def keyboard_finder() -> Callable[[np.ndarray], object] | None:
 
     def find(image: np.ndarray) -> object:
         try:
-            return detect_keyboard([image])
+            geo = detect_keyboard([image])
         except (ApfdError, ValueError):  # no keyboard, or an implausible one
             return None
+        return geo if geo.orientation.is_identity else None  # the boxes are the image's, not a turned frame's
 
     return find
 
