@@ -1,6 +1,6 @@
 """The same performance filmed turned and mirrored: does extraction give what the upright video gives?
 
-    python scripts/orientation_check.py --synthetic [--work DIR]
+    python scripts/orientation_check.py --synthetic [--case NAME ...] [--work DIR]
     python scripts/orientation_check.py VIDEO --midi MIDI [--truth FINGERING] [--work DIR]
 
 Makes copies of each video turned 180° (filmed from the far side) and mirrored
@@ -15,6 +15,7 @@ experiments' synthetic suite (``apfd.synth.suite``, rendered into ``--work`` on 
 from __future__ import annotations
 
 import argparse
+import re
 from pathlib import Path
 
 import polars as pl
@@ -39,7 +40,7 @@ def check(name: str, video: Path, midi: Path, truth: Path | None, work: Path) ->
             if not src.is_file():
                 turned_video(video, src, turn)
         out = work / name / f"out-{label.split()[0]}"
-        meta = extract_video(VideoInputs.of(src, midi, video_id=name), out)
+        meta = extract_video(VideoInputs.of(src, midi, video_id=re.sub(r"[^A-Za-z0-9._-]", "", name)), out)
         notes = pl.from_arrow(read_notes(out / "notes.parquet"))
         acc = evaluate(load_fingering(out / "notes.parquet"), load_fingering(truth))["accuracy"] if truth else None
         if base is None:
@@ -58,6 +59,7 @@ def main() -> None:
     ap.add_argument("--midi", type=Path)
     ap.add_argument("--truth", type=Path, help="the true fingering (fingering.jsonl or a notes table)")
     ap.add_argument("--synthetic", action="store_true", help="the synthetic suite instead of a video")
+    ap.add_argument("--case", action="append", help="only these cases of the suite")
     ap.add_argument("--work", type=Path, default=Path("/tmp/apfd-orientation"))
     a = ap.parse_args()
     if not a.synthetic and (a.video is None or a.midi is None):
@@ -68,7 +70,7 @@ def main() -> None:
     if a.synthetic:
         from apfd.synth.suite import SUITE, render_case
 
-        for case in SUITE:
+        for case in a.case or SUITE:
             d, _ = render_case(a.work / "suite", case)
             check(d.name, d / "video.mp4", d / "midi.mid", d / "truth.parquet", a.work)
     else:

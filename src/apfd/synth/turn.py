@@ -13,9 +13,12 @@ from pathlib import Path
 from apfd.keyboard.orientation import Orientation
 
 
-def turned_video(src: Path, dst: Path, turn: Orientation, crf: int = 16) -> int:
+def turned_video(src: Path, dst: Path, turn: Orientation, crf: int = 8) -> int:
     """Write ``src`` with every frame turned by ``turn`` to ``dst`` (H.264, no audio); returns the
-    frames written. An angled turn's canvas beyond the frame is black, as a rotated phone video's."""
+    frames written. An angled turn's canvas beyond the frame is black, as a rotated recording's.
+    Near-lossless by default: a copy at crf 16 of the noisiest synthetic case (blur + noise) moved
+    2 of its 143 notes to a neighbouring finger when mirrored (the encoder's, not the turn's: at crf
+    8 none), so that the copies measure the orientation, not the encoder."""
     import av
 
     dst = Path(dst)
