@@ -88,7 +88,7 @@ def _look(grey: np.ndarray, n: int, pitch_range: tuple[int, int] | None,
             blank = _blank_corners(grey) if blank is None else blank
             outside |= o.apply(blank.astype(np.uint8) * 255) > 127
         try:
-            geo = detect_upright(o.apply(grey, fill), n, pitch_range, o, outside)
+            geo = detect_upright(o.apply(grey, fill), n, pitch_range, o, outside, (w, h))
         except NoKeyboardError:
             continue
         # a turned view is a keyboard only where the image bears its lattice out (stripes turned

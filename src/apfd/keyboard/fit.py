@@ -61,14 +61,15 @@ def _crossing(prof: np.ndarray, start: int, step: int, level: float) -> float | 
     return None
 
 
-def fit_homography(grey: np.ndarray, row: KeyRow) -> tuple[np.ndarray, Lens | None] | None:
+def fit_homography(grey: np.ndarray, row: KeyRow, lens0: Lens | None = None) -> tuple[np.ndarray, Lens | None] | None:
     """Homography from provisional rectified coordinates to the image, from black-key edges.
 
     Provisional rectified ``y`` puts the back edge at 0 and the black-key ends
     at BLACK_LENGTH; the true front edge is found later. Only key centres are
     used: seen off-axis a black key's side face widens its dark area, so widths
     would fake perspective, while spacings between keys do not. Returns the homography
-    (to undistorted image points) and the lens, where the row is measurably bent.
+    (to undistorted image points) and the lens, where the row is measurably bent (about
+    ``lens0``'s centre and radius: the frame's, unless a turned canvas holds the frame).
     """
     src, dst = [], []
     for b, k in zip(row.blobs, row.index):
@@ -94,7 +95,8 @@ def fit_homography(grey: np.ndarray, row: KeyRow) -> tuple[np.ndarray, Lens | No
     # a bent row (lens distortion): the homography explains only the middle; a radial term
     # fitted with it on every matched black key explains the ends too
     if inl.mean() < 0.95 and len(src_a) >= 24:
-        lens, h2 = _lens_from_keys(src_a, dst_a, hmat, Lens.for_frame(0.0, grey.shape[1], grey.shape[0]), tol)
+        lens, h2 = _lens_from_keys(src_a, dst_a, hmat, lens0 or Lens.for_frame(0.0, grey.shape[1], grey.shape[0]),
+                                   tol)
         if lens is not None:
             return h2, lens
     return hmat, None
@@ -132,7 +134,7 @@ def _lens_from_keys(src: np.ndarray, dst: np.ndarray, h0: np.ndarray, lens0: Len
 
 
 def refit_on_gaps(hmat: np.ndarray, rect: Rectified, ext: Extent, back: float, front: float,
-                  lens: Lens | None = None, frame: tuple[int, int] | None = None
+                  lens: Lens | None = None, lens0: Lens | None = None
                   ) -> tuple[np.ndarray, Lens | None] | None:
     """Refit the homography on the gaps between white keys, which lie on the key plane.
 
@@ -144,7 +146,7 @@ def refit_on_gaps(hmat: np.ndarray, rect: Rectified, ext: Extent, back: float, f
     first model towards the ends.
 
     ``hmat`` maps rectified points to undistorted image points and ``lens`` those to the
-    image. With ``frame`` (width, height) a radial lens term is fitted with the homography,
+    image. With ``lens0`` (the frame's centre and radius) a radial lens term is fitted with the homography,
     and kept where it makes the worst gap residual clearly smaller: a homography cannot
     follow a bent key row, and over a wide keyboard the ends then drift by a key or more.
     Returns the new (homography, lens), or None when the gaps do not support a refit.
@@ -170,8 +172,8 @@ def refit_on_gaps(hmat: np.ndarray, rect: Rectified, ext: Extent, back: float, f
     if h1 is None or mask.sum() < max(16, 0.5 * len(src)):
         return None
     inl = mask.ravel().astype(bool)
-    if frame is not None:  # the lens too: RANSAC again on the bent row, from the current lens
-        lens1, h1 = _fit_lens(src_a, dst_a, h1, lens or Lens.for_frame(0.0, *frame), unit)
+    if lens0 is not None:  # the lens too: RANSAC again on the bent row, from the current lens
+        lens1, h1 = _fit_lens(src_a, dst_a, h1, lens or lens0, unit)
         if lens1 is not None:
             err = np.linalg.norm(to_image(src_a, h1, lens1) - dst_a, axis=1)
             inl = err < max(1.0, 0.1 * unit)

@@ -25,14 +25,19 @@ from apfd.keyboard.verify import make_fit, verify_fit
 
 
 def detect_upright(grey: np.ndarray, n: int, pitch_range: tuple[int, int] | None = None,
-                   orientation: Orientation = Orientation(), outside: np.ndarray | None = None) -> KeyboardGeometry:
+                   orientation: Orientation = Orientation(), outside: np.ndarray | None = None,
+                   frame: tuple[int, int] | None = None) -> KeyboardGeometry:
     """The keyboard of a combined grey image that shows it upright (far end up, rotation within
     ~15°), named and verified but not yet judged (``check``); ``outside``: the turned canvas's
-    pixels that are not the frame's (they count as off the frame)."""
+    pixels that are not the frame's (they count as off the frame); ``frame``: the (width, height)
+    of the frame the canvas holds, whose half-diagonal a lens term is measured by (the canvas's
+    centre is the frame's)."""
+    h, w = grey.shape
+    lens0 = Lens(0.0, 0.5 * w, 0.5 * h, 0.5 * float(np.hypot(*(frame or (w, h)))))
     row = find_key_row(grey)
     if row is None:
         raise NoKeyboardError(f"no keyboard found in {n} sampled frames")
-    first = fit_homography(grey, row)
+    first = fit_homography(grey, row, lens0)
     if first is None:
         raise NoKeyboardError(f"no keyboard found in {n} sampled frames")
     hmat, lens = first
@@ -44,7 +49,7 @@ def detect_upright(grey: np.ndarray, n: int, pitch_range: tuple[int, int] | None
     # refit on the white-key gaps (and a lens term where the key row is bent) until the
     # keyboard's extent stops growing: a bent row's ends are only reached once it is modelled
     for i in range(4):
-        better = refit_on_gaps(hmat, rect, ext, back, front, lens, frame=(grey.shape[1], grey.shape[0]))
+        better = refit_on_gaps(hmat, rect, ext, back, front, lens, lens0)
         if better is None:
             break
         hmat, lens = better
