@@ -79,7 +79,11 @@ def test_fit_error_is_an_apfd_error() -> None:
 
 
 TURNED = [("barrel lens", Orientation(180, True)), ("left end cut by the frame", Orientation(90)),
-          ("640x360 barrel + rotation 8", Orientation(40)), ("perspective + rotation 10", Orientation(20, True))]
+          ("640x360 barrel + rotation 8", Orientation(40)), ("perspective + rotation 10", Orientation(20, True)),
+          # the lens measured by the frame's half-diagonal, not the larger canvas's (k stays within reach)
+          ("strong barrel lens", Orientation(40)),
+          # the turned frame's black corners are off the frame: the cut end is cut, not ended
+          ("61 keys, right end cut, MIDI 38-80", Orientation(40))]
 
 
 @pytest.mark.parametrize("name,turn", TURNED, ids=[f"{n} / {t.describe()}" for n, t in TURNED])
