@@ -1,7 +1,7 @@
 """The same performance filmed turned and mirrored: does extraction give what the upright video gives?
 
     python scripts/orientation_check.py --synthetic [--case NAME ...] [--work DIR]
-    python scripts/orientation_check.py VIDEO --midi MIDI [--truth FINGERING] [--work DIR]
+    python scripts/orientation_check.py VIDEO --midi MIDI [--truth FINGERING] [--angle DEG] [--work DIR]
 
 Makes copies of each video turned 180° (filmed from the far side) and mirrored
 (``apfd.synth.turn.turned_video``, into ``--work``, default /tmp/apfd-orientation: a real take's
@@ -30,10 +30,10 @@ from apfd.synth.turn import turned_video
 TURNS = (("upright", Orientation()), ("turned 180°", Orientation(180)), ("mirrored", Orientation(0, True)))
 
 
-def check(name: str, video: Path, midi: Path, truth: Path | None, work: Path) -> None:
+def check(name: str, video: Path, midi: Path, truth: Path | None, work: Path, turns=TURNS) -> None:
     """One video: the upright run and each turned copy's, one printed row each."""
     base = None
-    for label, turn in TURNS:
+    for label, turn in turns:
         src = video
         if not turn.is_identity:
             src = work / name / f"{label.split()[0]}.mp4"
@@ -60,6 +60,7 @@ def main() -> None:
     ap.add_argument("--truth", type=Path, help="the true fingering (fingering.jsonl or a notes table)")
     ap.add_argument("--synthetic", action="store_true", help="the synthetic suite instead of a video")
     ap.add_argument("--case", action="append", help="only these cases of the suite")
+    ap.add_argument("--angle", type=float, help="also a copy turned this many degrees in-plane")
     ap.add_argument("--work", type=Path, default=Path("/tmp/apfd-orientation"))
     a = ap.parse_args()
     if not a.synthetic and (a.video is None or a.midi is None):
@@ -67,14 +68,15 @@ def main() -> None:
     print("| video | copy | orientation found | keys | same (hand, finger) as upright | offset vs upright "
           "(frames) | accuracy vs truth |")
     print("|---|---|---|---|---|---|---|")
+    turns = TURNS + (((f"in-plane {a.angle:g}°", Orientation(a.angle)),) if a.angle else ())
     if a.synthetic:
         from apfd.synth.suite import SUITE, render_case
 
         for case in a.case or SUITE:
             d, _ = render_case(a.work / "suite", case)
-            check(d.name, d / "video.mp4", d / "midi.mid", d / "truth.parquet", a.work)
+            check(d.name, d / "video.mp4", d / "midi.mid", d / "truth.parquet", a.work, turns)
     else:
-        check(a.video.stem if a.video.stem != "video" else a.video.parent.name, a.video, a.midi, a.truth, a.work)
+        check(a.video.stem if a.video.stem != "video" else a.video.parent.name, a.video, a.midi, a.truth, a.work, turns)
 
 
 if __name__ == "__main__":
