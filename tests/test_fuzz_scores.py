@@ -125,7 +125,7 @@ def test_musicxml_random_bytes(data):
 
 # ------------------------------------------------------------------ settings
 
-_path_text = st.one_of(st.text(max_size=40), st.sampled_from(["", " ", "~", "~/x", "~nobody/x", "/", ".", "..",
+_path_text = st.one_of(st.text(max_size=40), st.sampled_from(["", " ", "~", "~/x", "~nobody/x", "~0", "/", ".", "..",
                                                                "a\nb", "\x00", "x" * 5000]))
 
 

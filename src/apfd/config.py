@@ -50,13 +50,19 @@ class Settings(BaseSettings):
             return v
         if not str(v).strip():
             raise ValueError("must not be empty (unset it for the default)")
-        return Path(str(v)).expanduser()
+        try:
+            return Path(str(v)).expanduser()
+        except RuntimeError:  # ~name of no user on this machine
+            raise ValueError(f"{str(v).split('/')[0]} is no user's home folder here") from None
 
     @field_validator("allowed_roots", mode="before")
     @classmethod
     def _expand_roots(cls, roots):
         if isinstance(roots, (list, tuple)):
-            return [Path(str(r)).expanduser() if str(r).strip() else r for r in roots]
+            try:
+                return [Path(str(r)).expanduser() if str(r).strip() else r for r in roots]
+            except RuntimeError:  # ~name of no user on this machine
+                raise ValueError("a root names no user's home folder here") from None
         return roots
 
     @field_validator("allowed_roots", mode="after")
