@@ -20,7 +20,7 @@ from apfd.dataset import tables as ds
 from apfd.dataset.catalog import CatalogEntry, allowed_roots, check_inside
 from apfd.dataset.fetch import Downloader, is_url
 from apfd.errors import ApfdError, InputError
-from apfd.service_paths import check_parameter
+from apfd.tasks.parameters import checked
 from apfd.dataset.plan import (build_summary, corrections_file, extract_key, failed_row, gather_entries, kept_row,
                                plan_build, reason, sha256_or_none, with_corrections)
 from apfd.fingerprint import code_version
@@ -123,8 +123,7 @@ def build_dataset(catalog: Path | None = None, dataset: Path | None = None, work
     # run ends Failed with one line (under `apfd build`) or through Prefect's own bridge (a worker's cancel)
     with stop.on_signals(chain=not stop.owned_by_cli()):
         try:
-            catalog, dataset, work, inbox = (check_parameter(v, n) for v, n in (
-                (catalog, "catalog"), (dataset, "dataset"), (work, "work"), (inbox, "inbox")))
+            catalog, dataset, work, inbox = checked(catalog=catalog, dataset=dataset, work=work, inbox=inbox)
             return _build(catalog, dataset, work, mode, inbox, frame_step, track_every, model_frames)
         except ApfdError as exc:  # one line in the log and on the command line, no traceback
             get_run_logger().error("%s", exc)

@@ -48,11 +48,10 @@ def extract(video: Path, midi: Path, out_dir: Path, video_id: str | None = None,
     """Extract one video into ``out_dir``; returns its ``video.json`` as a dict. A SIGTERM (a worker's
     cancel) stops the stages at their next frame and goes on to Prefect's own bridge (``apfd.stop``)."""
     from apfd import stop
-    from apfd.service_paths import check_parameter
+    from apfd.tasks.parameters import checked
 
     with stop.on_signals(chain=not stop.owned_by_cli()):
-        video, midi, audio, out_dir = (check_parameter(v, n) for v, n in
-                                       ((video, "video"), (midi, "midi"), (audio, "audio"), (out_dir, "out_dir")))
+        video, midi, audio, out_dir = checked(video=video, midi=midi, audio=audio, out_dir=out_dir)
         inputs = VideoInputs.of(video, midi, video_id=video_id, audio=audio, offset=offset)
         params = PipelineParams.of(mode, frame_step, track_every, model_frames)
         return run_video(inputs, params, Path(out_dir)).meta.model_dump()

@@ -16,7 +16,7 @@ from apfd.dataset import tables as ds
 from apfd.dataset.catalog import scan_inbox
 from apfd.config import settings
 from apfd.dataset.plan import refresh_sources
-from apfd.service_paths import check_parameter
+from apfd.tasks.parameters import checked
 from apfd.flows.build_dataset import build_dataset
 
 DISCOVERED = "apfd.video.discovered"
@@ -33,8 +33,7 @@ def _now_name(kind: str):
 def refresh(catalog: Path | None = None, inbox: Path | None = None, dataset: Path | None = None,
             work: Path | None = None, mode: str = "improved", frame_step: int = 1,
             track_every: int | None = None, model_frames: str | None = None) -> dict:
-    catalog, inbox, dataset, work = (check_parameter(v, n) for v, n in (
-        (catalog, "catalog"), (inbox, "inbox"), (dataset, "dataset"), (work, "work")))
+    catalog, inbox, dataset, work = checked(catalog=catalog, inbox=inbox, dataset=dataset, work=work)
     catalog, inbox = refresh_sources(catalog, inbox)
     result = build_dataset(catalog=catalog, dataset=dataset, work=work, mode=mode, inbox=inbox,
                            frame_step=frame_step, track_every=track_every, model_frames=model_frames)
@@ -55,7 +54,7 @@ def watch_inbox(inbox: Path | None = None, dataset: Path | None = None) -> list[
     """Announce inbox videos that the dataset does not hold; returns their ids."""
     log = get_run_logger()
     s = settings()
-    inbox, dataset = check_parameter(inbox, "inbox"), check_parameter(dataset, "dataset")
+    inbox, dataset = checked(inbox=inbox, dataset=dataset)
     inbox = Path(inbox) if inbox else s.inbox_dir
     held = ds.current_keys(Path(dataset) if dataset else s.dataset_dir)
     new = [e for e in scan_inbox(inbox) if e.video_id not in held]

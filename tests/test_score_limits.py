@@ -234,25 +234,24 @@ def test_a_deployments_paths_stay_inside_the_service_folders(tmp_path, monkeypat
     monkeypatch.setenv("APFD_HOME", str(home))
     monkeypatch.setenv("APFD_ALLOWED_ROOTS", f'["{tmp_path / "media"}"]')
     outside = tmp_path / "elsewhere" / "out"
-    assert service_paths.check_parameter(outside, "out_dir") == outside  # not from a deployment
+    assert service_paths.check_parameter(outside, "out_dir", remote=False) == outside  # the user's own run
     with pytest.raises(InputError, match="root"):
-        service_paths.check_parameter("/", "inbox")
-    monkeypatch.setattr(service_paths, "from_deployment", lambda: True)
+        service_paths.check_parameter("/", "inbox", remote=False)
     for ok in (home / "data" / "work" / "x", tmp_path / "media" / "take.mp4", home):
-        assert service_paths.check_parameter(ok, "out_dir") == ok.resolve()
+        assert service_paths.check_parameter(ok, "out_dir", remote=True) == ok.resolve()
     for name, bad in (("out_dir", outside), ("dataset", "/etc"), ("inbox", home / ".." / "elsewhere")):
         with pytest.raises(InputError, match=f"parameter {name}=.* outside the service's folders"):
-            service_paths.check_parameter(bad, name)
+            service_paths.check_parameter(bad, name, remote=True)
     with pytest.raises(InputError, match="empty"):
-        service_paths.check_parameter("", "work")
+        service_paths.check_parameter("", "work", remote=True)
 
 
 def test_the_extract_flow_from_a_deployment_refuses_an_out_dir_elsewhere(tmp_path, monkeypatch, prefect_harness):
-    from apfd import service_paths
     from apfd.flows.extract import extract
+    from apfd.tasks import parameters
 
     monkeypatch.setenv("APFD_HOME", str(tmp_path / "home"))
-    monkeypatch.setattr(service_paths, "from_deployment", lambda: True)
+    monkeypatch.setattr(parameters, "from_deployment", lambda: True)
     state = extract(video=tmp_path / "home" / "v.mp4", midi=tmp_path / "home" / "v.mid", out_dir=tmp_path / "any",
                     return_state=True)
     assert state.is_failed()

@@ -13,13 +13,6 @@ from pathlib import Path
 from apfd.errors import InputError
 
 
-def from_deployment() -> bool:
-    """This flow run was started from a deployment (a worker runs it), not called in this process."""
-    from prefect.runtime import deployment
-
-    return deployment.id is not None
-
-
 def service_roots() -> list[Path]:
     from apfd.config import settings
 
@@ -28,9 +21,10 @@ def service_roots() -> list[Path]:
                                   *s.allowed_roots)]
 
 
-def check_parameter(value: Path | str | None, name: str) -> Path | None:
-    """``value`` resolved, when a deployment's run may use it; InputError naming the parameter and
-    the setting that would allow it otherwise. None stays None (the setting's default is used)."""
+def check_parameter(value: Path | str | None, name: str, remote: bool) -> Path | None:
+    """``value`` resolved, when a deployment's run (``remote``) may use it; InputError naming the
+    parameter and the setting that would allow it otherwise. None stays None (the setting's default
+    is used). Whether a run is remote is Prefect's to say (``apfd.tasks.parameters``)."""
     if value is None:
         return None
     if not str(value).strip():
@@ -38,7 +32,7 @@ def check_parameter(value: Path | str | None, name: str) -> Path | None:
     path = Path(str(value)).expanduser().resolve()
     if path == Path(path.anchor):
         raise InputError(f"parameter {name}={value} is the file system's root")
-    if not from_deployment():
+    if not remote:
         return Path(value)
     roots = service_roots()
     if not any(path == r or r in path.parents for r in roots):
