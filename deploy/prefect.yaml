@@ -34,11 +34,11 @@ deployments:
     work_pool:
       name: apfd-process
 
-  - name: every-minute
+  - name: every-ten-minutes
     entrypoint: flows/refresh.py:watch_inbox
-    description: Emit apfd.video.discovered for every inbox video the dataset does not hold yet.
+    description: Emit apfd.video.discovered for every inbox video the dataset does not hold yet (every 10 minutes, 144 runs a day).
     schedules:
-      - interval: 60
+      - interval: 600
     work_pool:
       name: apfd-process
 

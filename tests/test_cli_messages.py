@@ -131,3 +131,26 @@ def test_the_video_report_shows_the_peak_and_the_pairing(sample_dir, monkeypatch
     assert cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR) is not None
     offset = result.meta.midi_to_video_offset_s
     assert np.abs(drawn[0] - offset).max() <= CHART_SPAN_S and len(drawn[0]) >= 2
+
+
+def test_a_build_whose_catalog_lost_videos_says_so_and_prunes_them_when_asked(tmp_path):
+    import polars as pl
+
+    from apfd.dataset import tables as ds
+    from tests.test_contract import make_notes
+    from tests.test_dataset import row
+
+    root = tmp_path / "apfd"
+    ds.commit_build(root, [row("a", "k1"), row("b", "k1")],
+                    [make_notes(3, video_id=["a"] * 3), make_notes(2, video_id=["b"] * 2)], {})
+    catalog = tmp_path / "catalog.yaml"
+    catalog.write_text("videos: []\n")
+    r = CliRunner().invoke(app, ["build", "--catalog", str(catalog), "--dataset", str(root)])
+    assert r.exit_code == 0, r.output
+    assert "2 videos of the dataset are no longer in" in r.output and "--prune" in r.output
+    assert pl.read_delta(str(root / "videos")).height == 2  # said, not done
+    r = CliRunner().invoke(app, ["build", "--catalog", str(catalog), "--dataset", str(root), "--prune"])
+    assert r.exit_code == 0, r.output
+    assert "removed a, b (5 notes), no longer in" in r.output
+    assert pl.read_delta(str(root / "videos")).height == 0
+    assert pl.read_delta(str(root / "notes"), version=0).height == 5  # time travel keeps them

@@ -24,7 +24,9 @@ CatalogOption = Annotated[Optional[Path], typer.Option(
 @one_line_errors
 def build(catalog: CatalogOption = None, dataset: DatasetOption = None, mode: ModeOption = "improved",
           frame_step: FrameStep = 1, track_every: TrackEvery = None, model_frames: ModelFrames = None,
-          quiet: Quiet = False, verbose: Verbose = False) -> None:
+          quiet: Quiet = False, verbose: Verbose = False,
+          prune: Annotated[bool, typer.Option("--prune", help="take the dataset's videos that the catalog no longer "
+                                                          "lists out of it, in a new version")] = False) -> None:
     """Extract every new or changed catalog video and commit the Delta tables once (or not at all)."""
     from apfd.config import settings
 
@@ -32,7 +34,7 @@ def build(catalog: CatalogOption = None, dataset: DatasetOption = None, mode: Mo
         catalog = settings().catalog_file
     with _stops_cleanly():
         _run_build("build", catalog, None, dataset, mode, frame_step, track_every, model_frames,
-                   _verbosity(quiet, verbose))
+                   _verbosity(quiet, verbose), prune=prune)
 
 
 @app.command(epilog=examples("apfd refresh", "cp take1.mp4 take1.mid data/inbox/ && apfd refresh --quiet"))
@@ -99,7 +101,7 @@ def _said(quiet: bool):
 
 def _run_build(kind: str, catalog: Path | None, inbox: Path | None, dataset: Path | None, mode: str,
                frame_step: int, track_every: int | None, model_frames: str | None = None,
-               verbosity: int = 0) -> None:
+               verbosity: int = 0, prune: bool = False) -> None:
     """Decide what needs work first (content hashes, no Prefect); start the flow only if something does."""
     from apfd.config import settings
     from apfd.dataset import tables as ds
@@ -111,6 +113,8 @@ def _run_build(kind: str, catalog: Path | None, inbox: Path | None, dataset: Pat
     root = dataset or s.dataset_dir
     with _said(quiet=verbosity < 0):  # the inbox's notes (a video waiting for its MIDI, a name twice)
         entries = gather_entries(catalog, inbox, s.work_dir)
+    if kind == "build" and catalog is not None:
+        _gone_from_catalog(root, catalog, {e.video_id for e in entries}, prune, verbosity)
     plan = plan_build(entries, ds.current_keys(root), params)
     if not plan.todo:
         if verbosity >= 0:
@@ -138,6 +142,23 @@ def _run_build(kind: str, catalog: Path | None, inbox: Path | None, dataset: Pat
         summary = flow(catalog=catalog, inbox=inbox, dataset=dataset, mode=mode, frame_step=frame_step,
                        track_every=track_every, model_frames=model_frames)
     _print_summary(summary)
+
+
+def _gone_from_catalog(root: Path, catalog: Path, listed: set[str], prune: bool, verbosity: int) -> None:
+    """The dataset's videos the catalog no longer lists: said, or with ``--prune`` taken out."""
+    from apfd.dataset import tables as ds
+
+    gone = sorted(set(ds.current_keys(root)) - listed)
+    if not gone:
+        return
+    if prune:
+        name, n_notes = ds.remove_videos(root, gone, f"no longer in the catalog {Path(catalog).name}")
+        if verbosity >= 0:
+            err.print(f"removed {', '.join(gone)} ({n_notes} notes), no longer in {catalog}: version {name}",
+                      highlight=False)
+    elif verbosity >= 0:
+        err.print(f"{len(gone)} videos of the dataset are no longer in {catalog}: {', '.join(gone)} "
+                  "(apfd build --prune takes them out in a new version)", style="yellow", highlight=False)
 
 
 def _print_summary(summary: dict) -> None:
