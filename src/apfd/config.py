@@ -53,7 +53,7 @@ class Settings(BaseSettings):
         try:
             return Path(str(v)).expanduser()
         except RuntimeError:  # ~name of no user on this machine
-            raise ValueError(f"{str(v).split('/')[0]} is no user's home folder here") from None
+            raise ValueError(f"{str(v).split('/')[0]!r} is no user's home folder here") from None
 
     @field_validator("allowed_roots", mode="before")
     @classmethod
