@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from apfd.assignment.assigner import LOG_FLOOR, FingerAssigner, KeyTargets, key_targets
+from apfd.assignment.assigner import FingerAssigner, KeyTargets, key_targets
 from apfd.midi import Notes
 
 HIT_TOLERANCE = 0.6  # a fingertip within this many key widths of the key's centre is on it
@@ -69,8 +69,6 @@ class Pairing:
     drift_s_per_s: float = 0.0  # the line's slope: video seconds gained per MIDI second
     drift_ref_s: float = 0.0  # MIDI time at which the line's offset is ``line_offset_s``
     line_offset_s: float = 0.0
-    mean_deficit: float | None = None
-    max_deficit: float | None = None
     #: [MIDI time, best lag s, deficit per note, evidence (nats: deficit x the window's notes)]
     windows: list[list[float]] = field(default_factory=list)
     #: what of each the other covers: notes whose onset falls outside the video, and the span of the
@@ -97,6 +95,15 @@ class Pairing:
     def offsets(self, notes: Notes) -> np.ndarray:
         """[n] each note's MIDI-to-video offset on the fitted line."""
         return self.line_offset_s + self.drift_s_per_s * (notes.onset - self.drift_ref_s)
+
+    @property
+    def mean_deficit(self) -> float | None:
+        """The windows' mean deficit per note (reported; the clock test reads the evidence)."""
+        return float(np.mean([w[2] for w in self.windows])) if self.windows else None
+
+    @property
+    def max_deficit(self) -> float | None:
+        return max(w[2] for w in self.windows) if self.windows else None
 
     @property
     def mean_evidence(self) -> float | None:
@@ -166,10 +173,7 @@ class Pairing:
 def note_hits(assigner: FingerAssigner, targets: KeyTargets, onset_video_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """([n] a fingertip on the key at the onset frame or a neighbour, [n] the onset is inside the
     video and the key on the keyboard)."""
-    centre = np.rint(onset_video_s * assigner.fps).astype(np.int64)
-    frames = centre[:, None] + np.array([-1, 0, 1])[None, :]
-    valid = (frames >= 0) & (frames < assigner.n_frames)
-    fr = np.clip(frames, 0, max(assigner.n_frames - 1, 0))
+    _, fr, valid = assigner.onset_frames(onset_video_s)
     with np.errstate(invalid="ignore"):
         dx = np.abs(assigner.search_x[fr] - targets.centre[:, None, None]) / targets.sigma[:, None, None]
         y = assigner.search_y[fr]
@@ -181,21 +185,8 @@ def note_hits(assigner: FingerAssigner, targets: KeyTargets, onset_video_s: np.n
 
 def hand_seen(assigner: FingerAssigner, onset_video_s: np.ndarray) -> np.ndarray:
     """[n] some fingertip is seen at the onset frame (without one a note says nothing either way)."""
-    frame = np.rint(onset_video_s * assigner.fps).astype(np.int64)
-    inside = (frame >= 0) & (frame < assigner.n_frames)
-    seen = np.isfinite(assigner.search_x[np.clip(frame, 0, max(assigner.n_frames - 1, 0))]).any(axis=1)
-    return inside & seen
-
-
-def note_scores(assigner: FingerAssigner, targets: KeyTargets, onset_video_s: np.ndarray) -> np.ndarray:
-    """[n] how well the nearest fingertip sits on each note's key (``FingerAssigner.fit``'s per-note
-    score: floored log Gaussian over the onset frame and its neighbours)."""
-    centre = np.rint(onset_video_s * assigner.fps).astype(np.int64)
-    frames = centre[:, None] + np.array([-1, 0, 1])[None, :]
-    valid = (frames >= 0) & (frames < assigner.n_frames)
-    ll = assigner.log_likelihood(targets, np.clip(frames, 0, max(assigner.n_frames - 1, 0)), search=True)
-    nearest = np.where(valid, np.maximum(ll.max(axis=2), LOG_FLOOR), LOG_FLOOR)
-    return nearest @ np.array([0.25, 0.5, 0.25])
+    _, frames, valid = assigner.onset_frames(onset_video_s)
+    return valid[:, 1] & np.isfinite(assigner.search_x[frames[:, 1]]).any(axis=1)
 
 
 def shuffled_within(notes: Notes, rng: np.random.Generator, window_s: float = NULL_WINDOW_S) -> Notes:
@@ -247,10 +238,8 @@ def _check(assigner: FingerAssigner, notes: Notes, offset: float, seed: int, cov
         null.append(float(h[inside].mean()))
     null_share, null_sd = float(np.mean(null)), float(np.std(null))
     slope, ref, line_offset, windows, support = _clock(assigner, notes, targets, offset, inside)
-    deficits = np.array([w[2] for w in windows])
-    pairing = Pairing("paired", [], n_inside, hit_share, null_share, null_sd, slope, ref, line_offset,
-                      float(deficits.mean()) if len(deficits) else None,
-                      float(deficits.max()) if len(deficits) else None, windows, support=support, **coverage)
+    pairing = Pairing("paired", [], n_inside, hit_share, null_share, null_sd, slope, ref, line_offset, windows,
+                      support=support, **coverage)
     if null_share >= NULL_SATURATED:  # a trill, a held figure: every key is covered whatever the timing
         pairing.verdict = "untested"
         pairing.reasons = [f"the hands cover the MIDI's keys whatever its timing ({100 * hit_share:.0f} % on their "
@@ -270,8 +259,7 @@ def _check(assigner: FingerAssigner, notes: Notes, offset: float, seed: int, cov
 
 def _coverage(assigner: FingerAssigner, notes: Notes, offset: float) -> dict:
     """``notes_outside_video`` and ``video_span_s`` at ``offset``."""
-    frame = np.rint((notes.onset + offset) * assigner.fps)
-    inside = (frame >= 0) & (frame < assigner.n_frames)
+    inside = assigner.onset_frames(notes.onset + offset)[2][:, 1]
     t = notes.onset[inside] + offset
     span = [round(float(t.min()), 3), round(float(t.max()), 3)] if inside.any() else None
     return {"notes_outside_video": int((~inside).sum()), "video_span_s": span,
@@ -306,7 +294,7 @@ def _clock(assigner: FingerAssigner, notes: Notes, targets: KeyTargets, offset: 
     slopes = np.linspace(-MAX_DRIFT, MAX_DRIFT, 25)
     reach = int(np.ceil(MAX_DRIFT * float(np.ptp(notes.onset[inside])) / step)) + LINE_TOLERANCE_FRAMES
     shifts = np.arange(-reach, reach + 1) * step
-    totals = np.array([[float(note_scores(assigner, targets, notes.onset + offset + lag + b * rel)[inside].mean())
+    totals = np.array([[float(assigner.onset_scores(targets, notes.onset + offset + lag + b * rel)[inside].mean())
                         for lag in shifts] for b in slopes])  # [slope, shift]
     # the smallest slope and shift among the best: flat evidence does not invent a drift
     cost = np.abs(slopes)[:, None] / MAX_DRIFT + np.abs(shifts)[None, :] / (reach * step + 1e-9) * 1e-3
@@ -314,7 +302,7 @@ def _clock(assigner: FingerAssigner, notes: Notes, targets: KeyTargets, offset: 
     slope, line_offset = float(slopes[i]), float(offset + shifts[j])
     line = line_offset + slope * rel
     lags = np.arange(-WINDOW_RADIUS_S, WINDOW_RADIUS_S + 1e-9, step)
-    scores = np.stack([note_scores(assigner, targets, notes.onset + line + lag) for lag in lags])  # [L, n]
+    scores = np.stack([assigner.onset_scores(targets, notes.onset + line + lag) for lag in lags])  # [L, n]
     on_line = np.abs(lags) <= LINE_TOLERANCE_FRAMES * step + 1e-9
     block = np.floor((notes.onset - notes.onset[0]) / WINDOW_S).astype(np.int64)
     windows, support = [], np.ones(len(notes))

@@ -388,17 +388,29 @@ class FingerAssigner:
         targets = targets if targets is not None else key_targets(notes.pitch, self.keyboard, self.params)
         on_kb = int(targets.on_keyboard.sum())
         away = 0 if n_keyboard is None else n_keyboard - on_kb  # on the keyboard, outside the video
-        centre = np.rint((notes.onset + offset) * self.fps).astype(np.int64)
-        frames = centre[:, None] + np.array([-1, 0, 1])[None, :]
-        valid = (frames >= 0) & (frames < self.n_frames)
-        ll = self.log_likelihood(targets, np.clip(frames, 0, max(self.n_frames - 1, 0)), search=True)
-        nearest = np.where(valid, np.maximum(ll.max(axis=2), LOG_FLOOR), LOG_FLOOR)  # [n, 3]
-        per_note = nearest @ np.array([0.25, 0.5, 0.25])
+        centre, _, _ = self.onset_frames(notes.onset + offset)
+        per_note = self.onset_scores(targets, notes.onset + offset)
         total = on_kb + away
         dense = float((per_note[targets.on_keyboard].sum() + LOG_FLOOR * away) / total) if total else LOG_FLOOR
         if self.evidence_weight is None:
             return dense
         return 0.5 * dense + 0.5 * self._sparse_fit(targets, centre, away)
+
+    def onset_frames(self, onset_video_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(centre [n], frames [n, 3], valid [n, 3]): each onset's frame and its two neighbours,
+        clipped into the video, and which of them are in it."""
+        centre = np.rint(onset_video_s * self.fps).astype(np.int64)
+        frames = centre[:, None] + np.array([-1, 0, 1])[None, :]
+        valid = (frames >= 0) & (frames < self.n_frames)
+        return centre, np.clip(frames, 0, max(self.n_frames - 1, 0)), valid
+
+    def onset_scores(self, targets: KeyTargets, onset_video_s: np.ndarray) -> np.ndarray:
+        """[n] :meth:`fit`'s per-note score: the nearest fingertip's floored log Gaussian over the
+        onset frame and its neighbours (weights 1/4, 1/2, 1/4); the floor outside the video."""
+        _, frames, valid = self.onset_frames(onset_video_s)
+        ll = self.log_likelihood(targets, frames, search=True)
+        nearest = np.where(valid, np.maximum(ll.max(axis=2), LOG_FLOOR), LOG_FLOOR)  # [n, 3]
+        return nearest @ np.array([0.25, 0.5, 0.25])
 
     def _sparse_fit(self, targets: KeyTargets, centre: np.ndarray, away: int = 0) -> float:
         """The half of :meth:`fit` where only some frames are the model's (a survey): each note's
