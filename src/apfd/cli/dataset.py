@@ -219,11 +219,11 @@ def remove(video_ids: Annotated[list[str], typer.Argument(help="the videos to ta
     from apfd.dataset.catalog import load_catalog
 
     s = settings()
+    listed = catalog or (s.catalog_file if s.catalog_file.is_file() else None)
+    # read before the removal: a catalog that cannot be read fails the command before it changes anything
+    still = sorted({e.video_id for e in load_catalog(Path(listed))} & set(video_ids)) if listed else []
     name, n_notes = ds.remove_videos(dataset or s.dataset_dir, list(video_ids), reason)
     out.print(f"removed {', '.join(video_ids)} ({n_notes} notes): version {name}", highlight=False)
-    listed = catalog or (s.catalog_file if s.catalog_file.is_file() else None)
-    if listed is not None:
-        still = sorted({e.video_id for e in load_catalog(Path(listed))} & set(video_ids))
-        if still:
-            err.print(f"{', '.join(still)} still in {listed}: the next build adds them back unless taken out there",
-                      style="yellow", highlight=False)
+    if still:
+        err.print(f"{', '.join(still)} still in {listed}: the next build adds them back unless taken out there",
+                  style="yellow", highlight=False)
