@@ -77,9 +77,8 @@ def test_a_review_with_nothing_below_the_threshold_says_how_to_reach_the_least_s
     assert "--threshold" in r.stdout
 
 
-def test_a_video_taken_out_leaves_the_next_version_and_stays_in_the_earlier(tmp_path):
-    import polars as pl
-
+def _two_video_dataset(tmp_path):
+    """A dataset of videos a (3 notes) and b (2 notes), committed once."""
     from apfd.dataset import tables as ds
     from tests.test_contract import make_notes
     from tests.test_dataset import row
@@ -87,6 +86,15 @@ def test_a_video_taken_out_leaves_the_next_version_and_stays_in_the_earlier(tmp_
     root = tmp_path / "apfd"
     ds.commit_build(root, [row("a", "k1"), row("b", "k1")],
                     [make_notes(3, video_id=["a"] * 3), make_notes(2, video_id=["b"] * 2)], {})
+    return root
+
+
+def test_a_video_taken_out_leaves_the_next_version_and_stays_in_the_earlier(tmp_path):
+    import polars as pl
+
+    from apfd.dataset import tables as ds
+
+    root = _two_video_dataset(tmp_path)
     catalog = tmp_path / "catalog.yaml"
     catalog.write_text("videos:\n  - {video_id: a, video: a.mp4, midi: a.mid}\n")
     (tmp_path / "a.mp4").write_bytes(b"x")
@@ -136,13 +144,7 @@ def test_the_video_report_shows_the_peak_and_the_pairing(sample_dir, monkeypatch
 def test_a_build_whose_catalog_lost_videos_says_so_and_prunes_them_when_asked(tmp_path):
     import polars as pl
 
-    from apfd.dataset import tables as ds
-    from tests.test_contract import make_notes
-    from tests.test_dataset import row
-
-    root = tmp_path / "apfd"
-    ds.commit_build(root, [row("a", "k1"), row("b", "k1")],
-                    [make_notes(3, video_id=["a"] * 3), make_notes(2, video_id=["b"] * 2)], {})
+    root = _two_video_dataset(tmp_path)
     catalog = tmp_path / "catalog.yaml"
     catalog.write_text("videos: []\n")
     r = CliRunner().invoke(app, ["build", "--catalog", str(catalog), "--dataset", str(root)])

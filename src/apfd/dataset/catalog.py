@@ -165,20 +165,20 @@ def scan_inbox(inbox: Path) -> list[CatalogEntry]:
     inbox = Path(inbox)
     if not inbox.is_dir():
         return []
+    log = logging.getLogger("apfd")
     entries = []
-    videos = sorted(p for p in inbox.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES and p.is_file())
-    stems = [v.stem for v in videos]
-    for video in videos:
-        if stems.count(video.stem) > 1:  # dup.mp4 + dup.mov: which one the MIDI belongs to is unknown
-            if video == next(v for v in videos if v.stem == video.stem):
-                logging.getLogger("apfd").warning(
-                    "inbox: %s has %d videos (%s): none taken until one is left", video.stem,
-                    stems.count(video.stem), ", ".join(v.name for v in videos if v.stem == video.stem))
+    by_name: dict[str, list[Path]] = {}
+    for p in sorted(p for p in inbox.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES and p.is_file()):
+        by_name.setdefault(p.stem, []).append(p)
+    for name, videos in by_name.items():
+        if len(videos) > 1:  # dup.mp4 + dup.mov: which one the MIDI belongs to is unknown
+            log.warning("inbox: %s has %d videos (%s): none taken until one is left", name, len(videos),
+                        ", ".join(v.name for v in videos))
             continue
+        video = videos[0]
         midi = next((video.with_suffix(s) for s in MIDI_SUFFIXES if video.with_suffix(s).is_file()), None)
         if midi is None:  # said, not skipped in silence: a video with sound and no MIDI is not extracted yet
-            logging.getLogger("apfd").warning("inbox: %s has no %s.mid beside it: it waits for its MIDI",
-                                              video.name, video.stem)
+            log.warning("inbox: %s has no %s.mid beside it: it waits for its MIDI", video.name, video.stem)
             continue
         if not is_safe_id(video.stem) or not inside(video, [inbox]) or not inside(midi, [inbox]):
             continue
