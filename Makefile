@@ -4,11 +4,11 @@ PYTHON  ?= python3
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 
-# Embedded Prefect: ephemeral API, state inside the working directory, no telemetry.
-export PREFECT_HOME ?= $(CURDIR)/.prefect
+# State in one folder, APFD_HOME (default: this checkout; `apfd home` prints its folders), whatever the
+# working folder. The apfd commands point Prefect there themselves; the server, the worker and `prefect
+# deploy` get the same environment from `apfd home --env` (Prefect's home, results, telemetry off).
 export PREFECT_SERVER_ANALYTICS_ENABLED := false
-export PREFECT_LOCAL_STORAGE_PATH ?= $(CURDIR)/.apfd-cache/results
-export PREFECT_RESULTS_PERSIST_BY_DEFAULT := true
+PREFECT_ENV = eval "$$($(BIN)/apfd home --env)" &&
 
 .PHONY: run test lint install models models-check eval-synthetic bench bench-refresh bench-mediapipe-env fuzz server worker deploy clean \
         fingering-model fingering-check fingering-table
@@ -52,15 +52,17 @@ eval-synthetic: $(STAMP)
 PREFECT_PORT ?= 4200
 SERVER_API   := http://127.0.0.1:$(PREFECT_PORT)/api
 
+# Its database: SQLite in APFD_HOME/.prefect by default; PostgreSQL when PREFECT_API_DATABASE_CONNECTION_URL
+# says so (postgresql+asyncpg://..., docs/service.md).
 server: $(STAMP)
-	$(BIN)/prefect server start --host 127.0.0.1 --port $(PREFECT_PORT)
+	$(PREFECT_ENV) $(BIN)/prefect server start --host 127.0.0.1 --port $(PREFECT_PORT)
 
 worker: $(STAMP)
-	PREFECT_API_URL=$(SERVER_API) $(BIN)/prefect worker start --pool apfd-process --type process
+	$(PREFECT_ENV) PREFECT_API_URL=$(SERVER_API) $(BIN)/prefect worker start --pool apfd-process --type process
 
 deploy: $(STAMP)
-	PREFECT_API_URL=$(SERVER_API) $(BIN)/prefect work-pool create apfd-process --type process --overwrite
-	PREFECT_API_URL=$(SERVER_API) APFD_REPO=$(CURDIR) $(BIN)/prefect --no-prompt deploy --prefect-file deploy/prefect.yaml --all
+	$(PREFECT_ENV) PREFECT_API_URL=$(SERVER_API) $(BIN)/prefect work-pool create apfd-process --type process --overwrite
+	$(PREFECT_ENV) PREFECT_API_URL=$(SERVER_API) APFD_REPO=$(CURDIR) $(BIN)/prefect --no-prompt deploy --prefect-file deploy/prefect.yaml --all
 
 # Speed and memory: per-stage times, frames/s, real-time factor, peak RSS, decode-only and
 # MediaPipe Hands frames/s on the same files; dataset commit and query times.

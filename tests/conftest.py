@@ -1,4 +1,4 @@
-"""Shared fixtures: temporary Prefect home/results, and the optional real data."""
+"""Shared fixtures: temporary Prefect home/results and APFD_HOME, and the optional real data."""
 
 from __future__ import annotations
 
@@ -17,6 +17,8 @@ os.environ["PREFECT_LOCAL_STORAGE_PATH"] = str(_PREFECT_TMP / "results")
 os.environ["PREFECT_RESULTS_PERSIST_BY_DEFAULT"] = "true"
 os.environ["PREFECT_SERVER_ANALYTICS_ENABLED"] = "false"
 os.environ["PREFECT_LOGGING_LEVEL"] = "WARNING"
+# and the APFD state (APFD_HOME: dataset, work, caches, inbox) too: the default home is the checkout
+os.environ["APFD_HOME"] = str(_PREFECT_TMP / "apfd-home")
 
 
 def shared_data_dir() -> Path:

@@ -1,7 +1,8 @@
 """Settings (pydantic-settings, ``APFD_*`` environment variables) and the Prefect environment.
 
-Embedded by default: Prefect runs on its ephemeral API with its home, results
-and caches inside the working directory (all gitignored), telemetry off.
+Embedded by default: Prefect runs on its ephemeral API with its home, results and caches inside
+``APFD_HOME`` (``apfd.home``: the checkout when run from one, else ``~/.local/share/apfd``), whatever
+the working folder, telemetry off.
 """
 
 from __future__ import annotations
@@ -13,17 +14,20 @@ from typing import Literal
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from apfd.home import default_home
+
 
 class Settings(BaseSettings):
     # numbers must be finite (nan / inf are refused, never a limit switched off)
     model_config = SettingsConfigDict(env_prefix="APFD_", allow_inf_nan=False)
 
-    home: Path = Path.cwd()  # working directory the defaults below live in
+    # the one folder of the state below, whatever the working folder (apfd.home.default_home)
+    home: Path = Field(default_factory=default_home)
     dataset: Path | None = None  # default: HOME/data/apfd
     work: Path | None = None  # per-video outputs of a build; default: HOME/data/work
     cache: Path | None = None  # Prefect results and cache records; default: HOME/.apfd-cache
     prefect_home: Path | None = None  # default: HOME/.prefect
-    catalog: Path | None = None  # default: HOME/catalog.yaml
+    catalog: Path | None = None  # default: ./catalog.yaml when there is one, else HOME/catalog.yaml
     inbox: Path | None = None  # drop NAME.mp4 + NAME.mid here; default: HOME/data/inbox
     corrections: Path | None = None  # reviewers' VIDEO_ID.json files; default: HOME/data/corrections
     shared_data: Path | None = None  # the real data for experiments and PIG training; default: HOME/../shared/data
@@ -54,6 +58,12 @@ class Settings(BaseSettings):
             return Path(str(v)).expanduser()
         except RuntimeError:  # ~name of no user on this machine
             raise ValueError(f"{str(v).split('/')[0]!r} is no user's home folder here") from None
+
+    @field_validator("home", mode="after")
+    @classmethod
+    def _absolute_home(cls, v: Path) -> Path:
+        """A relative APFD_HOME is taken from the folder it was given in, once (it must not follow later folders)."""
+        return v if v.is_absolute() else Path.cwd() / v
 
     @field_validator("allowed_roots", mode="before")
     @classmethod
@@ -98,7 +108,11 @@ class Settings(BaseSettings):
 
     @property
     def catalog_file(self) -> Path:
-        return self.catalog or self.home / "catalog.yaml"
+        """APFD_CATALOG; else the working folder's catalog.yaml (the one beside you), else the home's."""
+        if self.catalog:
+            return self.catalog
+        here = Path("catalog.yaml")
+        return here if here.is_file() else self.home / "catalog.yaml"
 
     @property
     def inbox_dir(self) -> Path:
@@ -145,8 +159,25 @@ def _one_line(exc) -> str:
     return f"bad setting APFD_{field}={e.get('input')!r}: {msg[:1].lower()}{msg[1:]}"
 
 
+def prefect_locations(s: Settings | None = None) -> dict[str, str]:
+    """The environment that puts Prefect's state in APFD_HOME (its home, results and cache records),
+    telemetry and the UI's promotional content off; values already in the environment win.
+    ``apfd home --env`` prints it for the server and the worker (``make server``, ``make worker``)."""
+    s = s or settings()
+    defaults = {
+        "APFD_HOME": str(s.home),
+        "PREFECT_HOME": str(s.prefect_dir),
+        "PREFECT_LOCAL_STORAGE_PATH": str(s.cache_dir / "results"),
+        "PREFECT_RESULTS_PERSIST_BY_DEFAULT": "true",
+        "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
+        "DO_NOT_TRACK": "1",
+        "PREFECT_SERVER_UI_SHOW_PROMOTIONAL_CONTENT": "false",
+    }
+    return {key: os.environ.get(key, value) for key, value in defaults.items()}
+
+
 def configure_prefect(s: Settings | None = None, verbosity: int = 0) -> None:
-    """Point Prefect at local, gitignored folders; call before ``import prefect``.
+    """Point Prefect at APFD_HOME's folders (:func:`prefect_locations`); call before ``import prefect``.
 
     Values already in the environment win, so tests and deployments can override. ``verbosity``
     (-1 ``--quiet``, 0 default, 1 ``-v``) sets what Prefect's console handler prints: errors only,
@@ -156,13 +187,8 @@ def configure_prefect(s: Settings | None = None, verbosity: int = 0) -> None:
     off on both sides: the server's analytics and the client's (``DO_NOT_TRACK``: no usage notice,
     no ``PREFECT_HOME/.sdk_telemetry/``).
     """
-    s = s or settings()
     defaults = {
-        "PREFECT_HOME": str(s.prefect_dir),
-        "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
-        "DO_NOT_TRACK": "1",
-        "PREFECT_LOCAL_STORAGE_PATH": str(s.cache_dir / "results"),
-        "PREFECT_RESULTS_PERSIST_BY_DEFAULT": "true",
+        **prefect_locations(s),
         "PREFECT_LOGGING_LEVEL": "INFO",
         "PREFECT_SERVER_LOGGING_LEVEL": "CRITICAL",
         "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "90",
