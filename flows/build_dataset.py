@@ -147,7 +147,7 @@ def _build(catalog: Path | None, dataset: Path | None, work: Path | None, mode: 
     log.info("%d videos on %s", len(entries), describe(ctx.task_runner) if ctx else "?")
     # local videos whose extract_key is what the dataset holds need no task at all (URLs are fetched
     # and checked in their task)
-    plan = plan_build(entries, held, params)
+    plan = plan_build(entries, held, params, inbox)
     futures = {entry.video_id: process_video.submit(entry, work_dir, params, held.get(entry.video_id),
                                                     corrections_file(entry.video_id), roots)
                for entry in plan.todo}
@@ -169,6 +169,9 @@ def _build(catalog: Path | None, dataset: Path | None, work: Path | None, mode: 
             tables.append(out["notes"])
         if out["recomputed"]:
             recomputed.append(entry.video_id)
+    for row in plan.failed:  # inbox files that waited too long for their partner
+        log.error("%s failed: %s", row["video_id"], row["reason"])
+        rows.append(row)
     metadata = {"flow_run_id": str(flow_run.get_id() or ""), "code_version": code_version(),
                 "apfd_version": apfd.__version__, "models": model_sha256s()}
     stop.check()  # a signal before the commit: nothing committed
@@ -177,6 +180,7 @@ def _build(catalog: Path | None, dataset: Path | None, work: Path | None, mode: 
     if stop.requested():
         raise stop.Stopped(f"stopped by a signal after the commit of version {name or '(none)'}")
     summary = build_summary(root, name is not None, recomputed)
+    summary["failed"] = {r["video_id"]: r["reason"] for r in rows if r["status"] == "failed"}
     if name is None:
         log.info("nothing changed: dataset stays at version %s (Delta %s)", summary["name"], summary["version"])
     else:

@@ -13,7 +13,7 @@ from prefect import flow, get_run_logger
 from prefect.events import emit_event
 
 from apfd.dataset import tables as ds
-from apfd.dataset.catalog import scan_inbox
+from apfd.dataset.inbox import scan_inbox
 from apfd.config import settings
 from apfd.dataset.plan import refresh_sources
 from apfd.tasks.parameters import checked
@@ -45,7 +45,8 @@ def refresh(catalog: Path | None = None, inbox: Path | None = None, dataset: Pat
             f"# Refresh\n\n- {len(recomputed)} videos new or changed: {', '.join(recomputed) or 'none'}\n"
             f"- version {result.get('name') or 'none'} ({'committed' if result.get('committed') else 'nothing new committed'})\n"
             f"- dataset: {result.get('n_videos')} videos, {result.get('n_notes')} notes, {result.get('n_failed')} failed\n"
-            f"- at {result.get('location')}\n"))
+            f"- at {result.get('location')}\n"
+            + "".join(f"- failed {vid}: {why}\n" for vid, why in (result.get("failed") or {}).items())))
     return result
 
 

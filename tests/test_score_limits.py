@@ -162,7 +162,7 @@ def test_catalog_text_reaches_the_card_inert(text):
 
 
 def test_an_inbox_name_with_two_videos_is_taken_once_at_most(tmp_path, caplog):
-    from apfd.dataset.catalog import scan_inbox
+    from apfd.dataset.inbox import scan_inbox
 
     for name in ("dup.mp4", "dup.mov", "dup.mid", "solo.mp4", "solo.mid"):
         (tmp_path / name).write_bytes(b"x")

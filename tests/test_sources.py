@@ -4,7 +4,8 @@ import os
 
 import pytest
 
-from apfd.dataset.catalog import load_catalog, merge_sources, scan_inbox
+from apfd.dataset.catalog import load_catalog, merge_sources
+from apfd.dataset.inbox import scan_inbox
 from apfd.errors import InputError
 from apfd.dataset.fetch import Downloader
 

@@ -29,6 +29,8 @@ class Settings(BaseSettings):
     prefect_home: Path | None = None  # default: HOME/.prefect
     catalog: Path | None = None  # default: ./catalog.yaml when there is one, else HOME/catalog.yaml
     inbox: Path | None = None  # drop NAME.mp4 + NAME.mid here; default: HOME/data/inbox
+    # an inbox file without its partner waits this long (listed with its age), then is a failed row
+    inbox_max_wait_s: float = Field(default=6 * 3600.0, ge=0, le=365 * 24 * 3600)
     corrections: Path | None = None  # reviewers' VIDEO_ID.json files; default: HOME/data/corrections
     shared_data: Path | None = None  # the real data for experiments and PIG training; default: HOME/../shared/data
     allowed_roots: list[Path] = []  # folders catalog paths may point into, besides the catalog's own (JSON list)

@@ -115,8 +115,8 @@ def _run_build(kind: str, catalog: Path | None, inbox: Path | None, dataset: Pat
         entries = gather_entries(catalog, inbox, s.work_dir)
     if kind == "build" and catalog is not None:
         _gone_from_catalog(root, catalog, {e.video_id for e in entries}, prune, verbosity)
-    plan = plan_build(entries, ds.current_keys(root), params)
-    if not plan.todo:
+    plan = plan_build(entries, ds.current_keys(root), params, inbox)
+    if plan.nothing_to_do:
         if verbosity >= 0:
             for entry in plan.entries:
                 err.print(f"{entry.video_id}: unchanged since the last commit, not recomputed", highlight=False)
@@ -127,7 +127,9 @@ def _run_build(kind: str, catalog: Path | None, inbox: Path | None, dataset: Pat
 
     if verbosity >= 0:
         err.print(f"{len(plan.todo)} of {len(plan.entries)} videos to extract: "
-                  f"{', '.join(e.video_id for e in plan.todo)}", highlight=False)
+                  f"{', '.join(e.video_id for e in plan.todo) or 'none'}", highlight=False)
+        for row in plan.failed:
+            err.print(f"{row['video_id']}: failed: {row['reason']}", style="red", highlight=False)
     configure_prefect(verbosity=verbosity)
     from apfd.cli.progress import BuildProgress, no_local_telemetry
 

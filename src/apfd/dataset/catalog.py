@@ -11,13 +11,12 @@
 (https, http, file). Values are normalised before any check (scheme in any letter case,
 ``file:`` in every spelling, percent-encoding decoded); every local path, a ``file:`` URL's
 included, must resolve, symlinks followed, inside an allowed root (the catalog's folder, the
-inbox, ``APFD_ALLOWED_ROOTS``), and is checked again when the build reads it. The inbox is
-a folder where dropping ``NAME.mp4`` + ``NAME.mid`` registers the video ``NAME``.
+inbox, ``APFD_ALLOWED_ROOTS``), and is checked again when the build reads it. The inbox
+(``apfd.dataset.inbox``) is a folder where dropping ``NAME.mp4`` + ``NAME.mid`` registers the video ``NAME``.
 """
 
 from __future__ import annotations
 
-import logging
 from pathlib import Path
 
 import yaml
@@ -157,34 +156,6 @@ def load_catalog(path: Path, roots: list[Path] | None = None) -> list[CatalogEnt
                              "the inbox and APFD_ALLOWED_ROOTS, a JSON list of folders)") from None
         out.append(e.model_copy(update=updates))
     return out
-
-
-def scan_inbox(inbox: Path) -> list[CatalogEntry]:
-    """Entries for every ``NAME.<video>`` with a ``NAME.mid`` beside it (others wait); a name with two
-    videos (``dup.mp4`` and ``dup.mov``) is taken by neither, with a warning, rather than twice."""
-    inbox = Path(inbox)
-    if not inbox.is_dir():
-        return []
-    log = logging.getLogger("apfd")
-    entries = []
-    by_name: dict[str, list[Path]] = {}
-    for p in sorted(p for p in inbox.iterdir() if p.suffix.lower() in VIDEO_SUFFIXES and p.is_file()):
-        by_name.setdefault(p.stem, []).append(p)
-    for name, videos in by_name.items():
-        if len(videos) > 1:  # dup.mp4 + dup.mov: which one the MIDI belongs to is unknown
-            log.warning("inbox: %s has %d videos (%s): none taken until one is left", name, len(videos),
-                        ", ".join(v.name for v in videos))
-            continue
-        video = videos[0]
-        midi = next((video.with_suffix(s) for s in MIDI_SUFFIXES if video.with_suffix(s).is_file()), None)
-        if midi is None:  # said, not skipped in silence: a video with sound and no MIDI is not extracted yet
-            log.warning("inbox: %s has no %s.mid beside it: it waits for its MIDI", video.name, video.stem)
-            continue
-        if not is_safe_id(video.stem) or not inside(video, [inbox]) or not inside(midi, [inbox]):
-            continue
-        entries.append(CatalogEntry(video_id=video.stem, video=str(video.resolve()), midi=str(midi.resolve()),
-                                    title=video.stem))
-    return entries
 
 
 def merge_sources(catalog: list[CatalogEntry], inbox: list[CatalogEntry]) -> list[CatalogEntry]:

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pyarrow as pa
 
-from apfd.dataset.catalog import CatalogEntry, load_catalog, merge_sources, scan_inbox
+from apfd.dataset.catalog import CatalogEntry, load_catalog, merge_sources
+from apfd.dataset.inbox import scan_inbox
 from apfd.dataset.fetch import is_url
 from apfd.errors import ApfdError
 from apfd.fingerprint import code_version, file_sha256, fingerprint
@@ -82,15 +83,24 @@ class BuildPlan:
 
     entries: list[CatalogEntry]
     unchanged: set[str] = field(default_factory=set)
+    failed: list[dict] = field(default_factory=list)  # new failed rows of inbox files that waited too long
 
     @property
     def todo(self) -> list[CatalogEntry]:
         return [e for e in self.entries if e.video_id not in self.unchanged]
 
+    @property
+    def nothing_to_do(self) -> bool:
+        return not self.todo and not self.failed
 
-def plan_build(entries: list[CatalogEntry], held: dict[str, tuple[str, str]], params: PipelineParams) -> BuildPlan:
+
+def plan_build(entries: list[CatalogEntry], held: dict[str, tuple[str, str]], params: PipelineParams,
+               inbox: Path | None = None) -> BuildPlan:
     """Which entries' keys match what the dataset holds; an entry with a URL, or whose files
-    cannot be hashed, is left for the build to fetch and check."""
+    cannot be hashed, is left for the build to fetch and check. The inbox's files that waited too
+    long for their partner and are not yet failed rows of the dataset are ``failed``."""
+    from apfd.dataset.inbox import inbox_failures
+
     unchanged = set()
     for entry in entries:
         files = local_files(entry)
@@ -102,7 +112,7 @@ def plan_build(entries: list[CatalogEntry], held: dict[str, tuple[str, str]], pa
             continue
         if held[entry.video_id] == (key, "ok"):
             unchanged.add(entry.video_id)
-    return BuildPlan(entries, unchanged)
+    return BuildPlan(entries, unchanged, inbox_failures(inbox, held, {e.video_id for e in entries}))
 
 
 def reason(exc: BaseException) -> str:
