@@ -49,9 +49,9 @@ def test_a_file_that_waited_too_long_is_a_failed_row_once(tmp_path, monkeypatch)
     assert [(r["video_id"], r["status"]) for r in rows] == [("v", "failed"), ("m", "failed")]
     assert rows[0]["reason"] == ("inbox: v.mp4 waited longer than 60 min (APFD_INBOX_MAX_WAIT_S) for v.mid: "
                                  "add it to the inbox, or take v.mp4 out")
-    held = {r["video_id"]: (r["extract_key"], "failed") for r in rows}
+    held = {"held": ("k", "ok"), **{r["video_id"]: (r["extract_key"], "failed") for r in rows}}
     assert inbox_failures(inbox, held, set(), now=now + HOUR) == []  # the same files: nothing new to commit
-    assert inbox_failures(inbox, {}, {"v", "m"}, now=now) == []  # the catalog has them: not the inbox's to fail
+    assert inbox_failures(inbox, {}, {"v", "m", "held"}, now=now) == []  # the catalog has them: not the inbox's to fail
     assert len(inbox_failures(inbox, {}, set(), now=now - 1.5 * HOUR)) == 0  # not yet too long
 
 
