@@ -156,3 +156,21 @@ def test_a_build_whose_catalog_lost_videos_says_so_and_prunes_them_when_asked(tm
     assert "removed a, b (5 notes), no longer in" in r.output
     assert pl.read_delta(str(root / "videos")).height == 0
     assert pl.read_delta(str(root / "notes"), version=0).height == 5  # time travel keeps them
+
+
+def test_the_alignment_chart_shows_its_peak_with_scores_below_zero():
+    """The alignment's scores are log-likelihoods (below 0): the curve spans the plot, its peak at the top."""
+    import cv2
+    import numpy as np
+
+    from apfd.outputs import charts
+
+    xs = np.linspace(-1.7, 4.3, 75)
+    ys = -4.0 + 3.8 * np.exp(-((xs - 1.3) ** 2) / 0.2)
+    img = cv2.imdecode(np.frombuffer(charts.curve_png(xs, ys, "t", 1.3), np.uint8), cv2.IMREAD_COLOR)
+    curve = np.argwhere(np.all(np.abs(img.astype(int) - charts.BAR) <= 40, axis=2))  # the curve's pixels (rows, cols)
+    rows = curve[:, 0]
+    assert rows.max() - rows.min() > 0.7 * (charts.H - charts.TOP - charts.BOTTOM)  # not a flat line at 0
+    top = curve[rows == rows.min(), 1].mean()
+    peak_col = charts.LEFT + (1.3 + 1.7) / 6.0 * (charts.W - charts.RIGHT - charts.LEFT)
+    assert abs(top - peak_col) < 15

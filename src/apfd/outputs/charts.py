@@ -34,14 +34,24 @@ def _nice_ticks(top: float, n: int = 4) -> list[float]:
     return [float(v) for v in np.arange(0, top + step * 0.999, step)]
 
 
-class _Axes:
-    """A plot area with a y axis from 0 to ``ymax`` (ticks, grid lines, label) and an x axis label."""
+def _nice_span(lo: float, hi: float, n: int = 4) -> list[float]:
+    """Round steps from at most ``lo`` (below 0) to at least ``hi``: the ticks of a range with negative values."""
+    raw = max(hi - lo, 1e-12) / n
+    mag = 10 ** np.floor(np.log10(raw))
+    step = next(m * mag for m in (1, 2, 2.5, 5, 10) if m * mag >= raw)
+    start = np.floor(lo / step) * step
+    return [float(round(v, 12)) for v in np.arange(start, hi + step * 0.999, step)]
 
-    def __init__(self, title: str, xlabel: str, ylabel: str, ymax: float) -> None:
+
+class _Axes:
+    """A plot area with a y axis from 0 (or ``ymin``, when below 0) to ``ymax`` (ticks, grid lines, label)
+    and an x axis label."""
+
+    def __init__(self, title: str, xlabel: str, ylabel: str, ymax: float, ymin: float = 0.0) -> None:
         self.img = np.full((H, W, 3), 255, np.uint8)
         self.x0, self.x1, self.y0, self.y1 = LEFT, W - RIGHT, H - BOTTOM, TOP  # y0: the axis line (bottom)
-        self.ticks = _nice_ticks(ymax)
-        self.ymax = self.ticks[-1]
+        self.ticks = _nice_ticks(ymax) if ymin >= 0 else _nice_span(ymin, ymax)
+        self.ymin, self.ymax = self.ticks[0], self.ticks[-1]
         img = self.img
         _text(img, title, (LEFT, 20), 0.5)
         for v in self.ticks:
@@ -59,7 +69,7 @@ class _Axes:
         self.img[top:top + 200, 2:18] = rot[: min(200, H - top)]
 
     def y(self, v: float) -> int:
-        return int(round(self.y0 - (self.y0 - self.y1) * v / max(self.ymax, 1e-12)))
+        return int(round(self.y0 - (self.y0 - self.y1) * (v - self.ymin) / max(self.ymax - self.ymin, 1e-12)))
 
     def x(self, frac: float) -> int:
         return int(round(self.x0 + (self.x1 - self.x0) * frac))
@@ -98,12 +108,17 @@ def bars_png(labels: Sequence[str], counts: Sequence[int], title: str, colours: 
 def curve_png(xs: np.ndarray, ys: np.ndarray, title: str, mark: float | None = None,
               xlabel: str = "MIDI-to-video offset (s)", ylabel: str = "score") -> bytes:
     xs, ys = np.asarray(xs, float), np.asarray(ys, float)
-    ymax = float(ys.max()) if len(ys) and np.isfinite(ys).any() and ys.max() > 0 else 1.0
-    ax = _Axes(title, xlabel, ylabel, ymax)
+    keep = np.isfinite(xs) & np.isfinite(ys)
+    xs, ys = xs[keep], ys[keep]
+    # the y axis spans the scores as they are: the alignment's are log-likelihoods, below 0 (clipped at 0
+    # they drew a flat line and the peak could not be seen)
+    ymin = float(min(ys.min(), 0.0)) if len(ys) else 0.0
+    ymax = float(ys.max()) if len(ys) and ys.max() > 0 else (0.0 if ymin < 0 else 1.0)
+    ax = _Axes(title, xlabel, ylabel, ymax, ymin)
     if len(xs) >= 2:
         lo, hi = float(xs.min()), float(xs.max())
         frac = (xs - lo) / max(hi - lo, 1e-12)
-        pts = np.stack([ax.x0 + frac * (ax.x1 - ax.x0), [ax.y(max(float(v), 0.0)) for v in ys]], 1)
+        pts = np.stack([ax.x0 + frac * (ax.x1 - ax.x0), [ax.y(float(v)) for v in ys]], 1)
         cv2.polylines(ax.img, [pts.astype(np.int32)], False, BAR, 1, cv2.LINE_AA)
         if mark is not None:
             mx = ax.x((mark - lo) / max(hi - lo, 1e-12))
