@@ -55,7 +55,8 @@ SERVER_API   := http://127.0.0.1:$(PREFECT_PORT)/api
 # Its database: SQLite in APFD_HOME/.prefect by default; PostgreSQL when PREFECT_API_DATABASE_CONNECTION_URL
 # says so (postgresql+asyncpg://..., docs/service.md).
 server: $(STAMP)
-	$(PREFECT_ENV) $(BIN)/prefect server start --host 127.0.0.1 --port $(PREFECT_PORT)
+	$(PREFECT_ENV) PREFECT_SERVER_UI_API_URL=$${PREFECT_SERVER_UI_API_URL:-$(SERVER_API)} \
+	  $(BIN)/prefect server start --host 127.0.0.1 --port $(PREFECT_PORT)
 
 worker: $(STAMP)
 	$(PREFECT_ENV) PREFECT_API_URL=$(SERVER_API) $(BIN)/prefect worker start --pool apfd-process --type process

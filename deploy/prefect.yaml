@@ -2,7 +2,9 @@
 #   make deploy          # creates the process work pool and these deployments
 #   make worker          # runs them
 #   prefect deployment run 'refresh/nightly'
-# The repository root is the working directory of every run (APFD_REPO, set by `make deploy`);
+# The repository root is the working directory of every run (APFD_REPO, set by `make deploy`). The runs
+# keep their state in APFD_HOME (default: the checkout; `apfd home`), as every apfd command does: `make
+# worker` starts the worker with `apfd home --env` (Prefect's home, results and cache records there too).
 # APFD_* settings in the worker's environment (APFD_DATASET, APFD_CATALOG, APFD_INBOX, ...) apply,
 # APFD_TASK_RUNNER / APFD_DASK_ADDRESS / APFD_MAX_WORKERS included (how a refresh fans out its videos).
 name: apfd

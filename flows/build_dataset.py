@@ -107,7 +107,14 @@ def process_video(entry: CatalogEntry, work_dir: Path, params: PipelineParams, h
         return {"row": failed_row(entry, key, exc), "notes": None, "recomputed": True}
 
 
-@flow(name="build-dataset", flow_run_name="build-dataset", task_runner=FromSettings())
+def now_name(kind: str):
+    """A run name that says when (the UI lists many runs of one flow: ``refresh-2026-12-24-093000``)."""
+    import datetime as dt
+
+    return lambda: f"{kind}-{dt.datetime.now().strftime('%Y-%m-%d-%H%M%S')}"
+
+
+@flow(name="build-dataset", flow_run_name=now_name("build"), task_runner=FromSettings())
 def build_dataset(catalog: Path | None = None, dataset: Path | None = None, work: Path | None = None,
                   mode: str = "improved", inbox: Path | None = None, frame_step: int = 1,
                   track_every: int | None = None, model_frames: str | None = None) -> dict:

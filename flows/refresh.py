@@ -17,19 +17,12 @@ from apfd.dataset.inbox import scan_inbox
 from apfd.config import settings
 from apfd.dataset.plan import refresh_sources
 from apfd.tasks.parameters import checked
-from apfd.flows.build_dataset import build_dataset
+from apfd.flows.build_dataset import build_dataset, now_name
 
 DISCOVERED = "apfd.video.discovered"
 
 
-def _now_name(kind: str):
-    """A run name that says when (the UI lists many runs of one flow: ``refresh-2026-12-24-0930``)."""
-    import datetime as dt
-
-    return lambda: f"{kind}-{dt.datetime.now().strftime('%Y-%m-%d-%H%M%S')}"
-
-
-@flow(name="refresh", flow_run_name=_now_name("refresh"))
+@flow(name="refresh", flow_run_name=now_name("refresh"))
 def refresh(catalog: Path | None = None, inbox: Path | None = None, dataset: Path | None = None,
             work: Path | None = None, mode: str = "improved", frame_step: int = 1,
             track_every: int | None = None, model_frames: str | None = None) -> dict:
@@ -50,7 +43,7 @@ def refresh(catalog: Path | None = None, inbox: Path | None = None, dataset: Pat
     return result
 
 
-@flow(name="watch-inbox", flow_run_name=_now_name("watch-inbox"))
+@flow(name="watch-inbox", flow_run_name=now_name("watch-inbox"))
 def watch_inbox(inbox: Path | None = None, dataset: Path | None = None) -> list[str]:
     """Announce inbox videos that the dataset does not hold; returns their ids."""
     log = get_run_logger()

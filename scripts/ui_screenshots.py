@@ -52,9 +52,9 @@ def wait_healthy(api: str, proc: subprocess.Popen, timeout: float = 180) -> None
     raise SystemExit("prefect server did not become healthy")
 
 
-def shoot(chromium: str, url: str, out: Path, tmp: Path, size: str = "1400,900") -> None:
+def shoot(chromium: str, url: str, out: Path, tmp: Path, size: str = "1400,900", budget_ms: int = 20000) -> None:
     cmd = [chromium, "--headless", "--disable-gpu", "--hide-scrollbars", f"--window-size={size}",
-           "--virtual-time-budget=20000", f"--user-data-dir={tmp / 'chromium'}", f"--screenshot={out}", url]
+           f"--virtual-time-budget={budget_ms}", f"--user-data-dir={tmp / 'chromium'}", f"--screenshot={out}", url]
     if os.geteuid() == 0:
         cmd.insert(1, "--no-sandbox")
     subprocess.run(cmd, check=True, capture_output=True, timeout=180)
@@ -91,10 +91,10 @@ def main() -> None:
         shutil.copy(tmp / "s" / "midi.mid", inbox / "etude-2.mid")
         subprocess.run([str(BIN / "apfd"), "refresh", "-q"], env=client, check=True)
         arts = api_post(api, "/artifacts/filter", {"sort": "CREATED_DESC", "limit": 50})
-        refresh = next(a for a in arts if a.get("key") == "apfd-refresh")
+        refresh = [a for a in arts if a.get("key") == "apfd-refresh"][-1]  # the first: a new video and a failed one
         video = next(a for a in arts if (a.get("key") or "").startswith("video-"))
         args.out.mkdir(parents=True, exist_ok=True)
-        shoot(chromium, f"{ui}/runs", args.out / "ui-runs.png", tmp)
+        shoot(chromium, f"{ui}/runs", args.out / "ui-runs.png", tmp, size="1400,1000", budget_ms=60000)
         shoot(chromium, f"{ui}/artifacts/artifact/{refresh['id']}", args.out / "ui-refresh-summary.png", tmp)
         shoot(chromium, f"{ui}/artifacts/artifact/{video['id']}", args.out / "ui-alignment-chart.png", tmp,
               size="1400,1300")
