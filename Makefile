@@ -80,7 +80,7 @@ bench-mediapipe-env:
 
 # Long property-test run of the MIDI reader, catalog parser, notes contract, score formats and folder settings.
 fuzz: $(STAMP)
-	APFD_FUZZ_EXAMPLES=5000 $(BIN)/pytest -q tests/test_fuzz.py tests/test_fuzz_scores.py
+	APFD_FUZZ_EXAMPLES=5000 $(BIN)/pytest -q tests/test_fuzz.py tests/test_fuzz_scores.py tests/test_fuzz_inputs.py
 
 # Fingering prediction (docs/fingering.md): re-create models/fingering/ from ../shared/data/pig
 # (the `train` extra: JAX + optax on the CPU), retrain and compare byte for byte, or print the results table.

@@ -164,8 +164,13 @@ def validate_notes(table: pa.Table) -> pa.Table:
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write via a temporary file in the same folder, then rename: never half-written."""
+    """Write via a temporary file in the same folder, then rename: never half-written. A path that
+    is a folder (``--out ..``) is an ``InputError``, before anything is written."""
+    from apfd.errors import InputError
+
     path = Path(path)
+    if path.is_dir() or path.name in ("", ".", ".."):
+        raise InputError(f"{path} is a folder: give a file name to write")
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import functools
 import os
 import sys
@@ -58,18 +59,38 @@ def one_line_errors(fn):
             raise typer.Exit(exc.exit_code) from None
         except (typer.Exit, typer.Abort, KeyboardInterrupt):
             raise
+        except OSError as exc:
+            if exc.errno not in PATH_ERRNOS or exc.filename is None:
+                raise _internal(exc) from None
+            # a path the user named that the system refuses (too long, not a folder, no permission)
+            print(f"apfd: error: {exc.strerror}: {printable(str(exc.filename))}", file=sys.stderr)
+            raise typer.Exit(2) from None
         except Exception as exc:
             if stop.requested():  # failed while stopping (a Prefect API call that raced the stop): it stopped
                 print(f"apfd: error: {stop.message()}", file=sys.stderr)
                 raise typer.Exit(stop.stopped().exit_code) from None
-            if os.environ.get("APFD_DEBUG"):
-                raise
-            first = (str(exc).splitlines() or [""])[0]
-            print(f"apfd: internal error: {type(exc).__name__}: {first} (APFD_DEBUG=1 shows the traceback)",
-                  file=sys.stderr)
-            raise typer.Exit(1) from None
+            raise _internal(exc) from None
 
     return wrapper
+
+
+#: errors of a path the user named (the system's word for it is the message)
+PATH_ERRNOS = frozenset({errno.ENAMETOOLONG, errno.ENOTDIR, errno.EISDIR, errno.EACCES, errno.EPERM, errno.ENOENT,
+                         errno.ELOOP, errno.EROFS, errno.ENOSPC, errno.EEXIST, errno.EBUSY, errno.EINVAL})
+
+
+def printable(text: str) -> str:
+    """``text`` with control characters written as escapes, so a message stays one line."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
+def _internal(exc: BaseException) -> BaseException:
+    """An unexpected failure: one line naming it and exit 1 (the traceback under APFD_DEBUG=1)."""
+    if os.environ.get("APFD_DEBUG"):
+        return exc
+    first = (str(exc).splitlines() or [""])[0]
+    print(f"apfd: internal error: {type(exc).__name__}: {first} (APFD_DEBUG=1 shows the traceback)", file=sys.stderr)
+    return typer.Exit(1)
 
 
 FrameStep = Annotated[int, typer.Option("--frame-step", min=1, max=10,
