@@ -49,8 +49,10 @@ def initial_values(inputs: VideoInputs, params: PipelineParams) -> dict[str, Any
 def run_pipeline(inputs: VideoInputs, params: PipelineParams = PipelineParams(), *,
                  run_stage: StageRunner = call_stage, progress: Progress | None = None) -> VideoResult:
     """Every stage in order; returns the results (nothing is written)."""
+    from apfd.memory import map_large_buffers
     from apfd.models import model_sha256s
 
+    map_large_buffers()
     values = initial_values(inputs, params)
     timings: dict[str, float] = {}
     for stage in pipeline.STAGES:  # read at call time, so a test can wrap a stage
