@@ -69,7 +69,8 @@ def test_refresh_commits_the_failed_row_with_its_reason_then_nothing(tmp_path):
     cmd = [sys.executable, "-m", "apfd.cli", "refresh", "--inbox", str(inbox), "--dataset", str(tmp_path / "ds")]
     first = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
     assert first.returncode == 0, first.stderr
-    assert "s: failed: inbox: s.mp4 waited longer than 0 s (APFD_INBOX_MAX_WAIT_S) for s.mid" in first.stderr
+    assert "1 inbox files waited too long for their partner: committing their failed rows (s)" in first.stderr
+    assert "s failed: inbox: s.mp4 waited longer than 0 s (APFD_INBOX_MAX_WAIT_S) for s.mid" in first.stdout + first.stderr
     assert "notes: 0 from 1 videos (1 failed)" in first.stdout and "new version committed" in first.stdout
     again = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
     assert again.returncode == 0 and "nothing to do, no Prefect run started" in again.stderr, again.stderr

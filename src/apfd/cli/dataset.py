@@ -125,11 +125,12 @@ def _run_build(kind: str, catalog: Path | None, inbox: Path | None, dataset: Pat
         return
     from apfd.config import configure_prefect
 
-    if verbosity >= 0:
+    if verbosity >= 0 and plan.todo:
         err.print(f"{len(plan.todo)} of {len(plan.entries)} videos to extract: "
-                  f"{', '.join(e.video_id for e in plan.todo) or 'none'}", highlight=False)
-        for row in plan.failed:
-            err.print(f"{row['video_id']}: failed: {row['reason']}", style="red", highlight=False)
+                  f"{', '.join(e.video_id for e in plan.todo)}", highlight=False)
+    if verbosity >= 0 and plan.failed:  # the flow logs each one's reason
+        err.print(f"{len(plan.failed)} inbox files waited too long for their partner: committing their failed rows "
+                  f"({', '.join(r['video_id'] for r in plan.failed)})", highlight=False)
     configure_prefect(verbosity=verbosity)
     from apfd.cli.progress import BuildProgress, no_local_telemetry
 
