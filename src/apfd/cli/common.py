@@ -117,7 +117,7 @@ ModeOption = Annotated[str, typer.Option(
     help="finger assignment: improved (distances on the rectified keyboard, per-key width, a depth cue) "
          "or paper (the paper's Gaussian on image x)")]
 DatasetOption = Annotated[Optional[Path], typer.Option(envvar="APFD_DATASET",
-                                                       help="dataset folder (default: data/apfd)")]
+                                                       help="dataset folder (default: APFD_HOME/data/apfd)")]
 Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="print only errors and the final summary")]
 Verbose = Annotated[bool, typer.Option("--verbose", "-v", help="also print Prefect's line per flow and task run")]
 

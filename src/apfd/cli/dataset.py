@@ -16,8 +16,8 @@ from apfd.cli.common import (DatasetOption, FrameStep, ModeOption, ModelFrames, 
 app = typer.Typer()
 
 CatalogOption = Annotated[Optional[Path], typer.Option(
-    envvar="APFD_CATALOG", help="catalog YAML; default: ./catalog.yaml when it exists, else the built-in sample "
-                                "(build) or the inbox alone (refresh)")]
+    envvar="APFD_CATALOG", help="catalog YAML; default: ./catalog.yaml or APFD_HOME/catalog.yaml when it exists, "
+                                "else the built-in sample (build) or the inbox alone (refresh)")]
 
 
 @app.command(epilog=examples("apfd build", "apfd build --catalog videos/catalog.yaml -v"))
@@ -42,7 +42,7 @@ def build(catalog: CatalogOption = None, dataset: DatasetOption = None, mode: Mo
 def refresh(catalog: CatalogOption = None,
             inbox: Annotated[Optional[Path], typer.Option(
                 envvar="APFD_INBOX", help="folder where NAME.mp4 + NAME.mid register video NAME "
-                                          "(default: data/inbox)")] = None,
+                                          "(default: APFD_HOME/data/inbox)")] = None,
             dataset: DatasetOption = None, mode: ModeOption = "improved", frame_step: FrameStep = 1,
             track_every: TrackEvery = None, model_frames: ModelFrames = None, quiet: Quiet = False,
             verbose: Verbose = False) -> None:
