@@ -101,7 +101,9 @@ class _Subprocess:
         try:
             d = _records_dir()
             d.mkdir(parents=True, exist_ok=True)
-            (d / f"{proc.pid}.json").write_text(json.dumps({"server": proc.pid, "parent": parent}))
+            part = d / f".{proc.pid}.json.part"  # renamed when whole: a reader never sees a half-written record
+            part.write_text(json.dumps({"server": proc.pid, "parent": parent}))
+            os.replace(part, d / f"{proc.pid}.json")
         except OSError:
             pass
         return proc

@@ -75,14 +75,19 @@ def test_apfd_home_env_is_a_shell_environment(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_build_from_one_folder_is_seen_and_reused_from_another(tmp_path):
+def test_a_build_from_one_folder_is_seen_and_reused_from_another(tmp_path, sample_dir):
     """Build in A; in B, `apfd versions` lists that version, `apfd build` has nothing to do, and a build
     into a second dataset takes every stage from the home's cache (no recompute)."""
-    home, a, b = tmp_path / "home", tmp_path / "A", tmp_path / "B"
-    a.mkdir()
-    b.mkdir()
+    import shutil
+
+    home, a, b, videos = tmp_path / "home", tmp_path / "A", tmp_path / "B", tmp_path / "videos"
+    for d in (a, b, videos):
+        d.mkdir()
+    shutil.copy(sample_dir / "video.mp4", videos / "take.mp4")
+    shutil.copy(sample_dir / "midi.mid", videos / "take.mid")
+    (videos / "catalog.yaml").write_text("videos:\n  - {video_id: take-1, video: take.mp4, midi: take.mid}\n")
     env = {k: v for k, v in os.environ.items() if k not in _OURS}
-    env["APFD_HOME"] = str(home)
+    env.update(APFD_HOME=str(home), APFD_CATALOG=str(videos / "catalog.yaml"))
 
     def apfd(*args: str, cwd: Path) -> subprocess.CompletedProcess:
         r = subprocess.run([*APFD, *args], capture_output=True, text=True, env=env, cwd=cwd, timeout=400)
@@ -97,7 +102,7 @@ def test_a_build_from_one_folder_is_seen_and_reused_from_another(tmp_path):
     assert "nothing to do, no Prefect run started" in again.stderr and "nothing changed" in again.stdout
     copy = apfd("build", "--dataset", str(home / "data" / "copy"), "-v", cwd=b)
     for stage in ("keyboard", "hands-survey", "align", "hands", "assign-fingers"):
-        assert f"Task run '{stage}[sample-0]' - Finished in state Cached" in copy.stdout + copy.stderr, copy.stdout
+        assert f"Task run '{stage}[take-1]' - Finished in state Cached" in copy.stdout + copy.stderr, copy.stdout
     assert list(a.iterdir()) == [] and list(b.iterdir()) == []  # nothing of the state beside the user
     assert (home / ".prefect").is_dir() and (home / ".apfd-cache" / "results").is_dir()
-    assert (home / "data" / "work" / "samples").is_dir()
+    assert (home / "data" / "work" / "videos" / "take-1").is_dir()

@@ -250,7 +250,7 @@ def test_every_command_has_help_with_an_example() -> None:
     build = help_of("build")
     assert "<improved|paper>" in build and "(default: 3;" in build and "APFD_CATALOG" in build and "--quiet" in build
     refresh = help_of("refresh")
-    assert "--mode" in refresh and "./catalog.yaml when it exists" in refresh
+    assert "--mode" in refresh and "./catalog.yaml or APFD_HOME/catalog.yaml when it exists" in refresh
     r = runner.invoke(app, ["--version"])
     assert r.exit_code == 0 and r.output.startswith("apfd ")
     assert "--install-completion" in runner.invoke(app, ["--help"], terminal_width=200).output
