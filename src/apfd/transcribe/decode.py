@@ -9,7 +9,7 @@ used up; then the "melodia trick" turns the remaining energy above ``frame_thres
 from its maxima outwards. The amplitude is the mean frame posterior over the note
 (velocity = round(127 x amplitude)). Pitch bends are not decoded (piano keys do not bend).
 
-What this adds: :func:`note_confidence` (the onset posterior's peak at the note's start), and
+What this adds: piano defaults and :func:`drop_overtones` (:class:`DecodeParams`), :func:`note_confidence` (the onset posterior's peak at the note's start), and
 :class:`SegmentDecoder`, which decodes long posteriors segment by segment with context on both
 sides (bounded memory; on audio shorter than a segment it is exactly the one-shot decode).
 """
@@ -25,20 +25,32 @@ MIDI_OFFSET = 21  # pitch of the posteriors' first key (A0)
 N_KEYS = 88
 MAX_FREQ_IDX = 87
 
-ONSET_THRESH = 0.5  # basic-pitch's predict() defaults
-FRAME_THRESH = 0.3
-MIN_NOTE_LEN = 11  # frames: round(127.70 ms x 22050 / 256)
+FRAME_THRESH = 0.3  # basic-pitch's predict() defaults
 ENERGY_TOL = 11
+OVERTONES = (12, 19, 24)  # semitones above a struck key where its partials sound as a key of their own
 
 
 @dataclass(frozen=True)
 class DecodeParams:
-    onset_thresh: float = ONSET_THRESH
+    """The decoding's knobs. The defaults are tuned for piano on rendered PIG pieces 031-041 (odd
+    numbers; the test pieces 001-030 were not used): a higher onset threshold than basic-pitch's
+    0.5, notes down to 5 frames (58 ms; basic-pitch's 11, 128 ms, drops fast passages), and
+    overtone notes dropped (:func:`drop_overtones`). :meth:`basic_pitch` gives basic-pitch's own."""
+
+    onset_thresh: float = 0.6
     frame_thresh: float = FRAME_THRESH
-    min_note_len: int = MIN_NOTE_LEN
+    min_note_len: int = 5
     energy_tol: int = ENERGY_TOL
     infer_onsets: bool = True
     melodia_trick: bool = True
+    #: a note whose onset posterior is below this, struck within 2 frames of a surer note 12, 19 or
+    #: 24 semitones below, is taken for that note's overtone and dropped (0: kept)
+    overtone_conf: float = 0.9
+
+    @classmethod
+    def basic_pitch(cls) -> "DecodeParams":
+        """basic-pitch 0.4.0's ``predict`` defaults (onset 0.5, frame 0.3, 127.70 ms, no overtone rule)."""
+        return cls(onset_thresh=0.5, min_note_len=11, overtone_conf=0.0)
 
 
 #: (start frame, end frame, midi pitch, amplitude in [0, 1]), frames of the decoded array
@@ -141,6 +153,25 @@ def note_confidence(onsets: np.ndarray, start: int, pitch: int, radius: int = 2)
     return float(np.clip(np.max(onsets[lo:hi, col]), 0.0, 1.0)) if hi > lo else 0.0
 
 
+def drop_overtones(raw: list[RawNote], onsets: np.ndarray, conf_below: float, radius: int = 2) -> list[RawNote]:
+    """``raw`` less the notes taken for another's overtone: onset posterior below ``conf_below``,
+    started within ``radius`` frames of a note with a higher one 12, 19 or 24 semitones below."""
+    if conf_below <= 0 or not raw:
+        return raw
+    conf = [note_confidence(onsets, s, p) for s, _, p, _ in raw]
+    by_pitch: dict[int, list[tuple[int, float]]] = {}
+    for (s, _, p, _), c in zip(raw, conf):
+        by_pitch.setdefault(p, []).append((s, c))
+    kept = []
+    for note, c in zip(raw, conf):
+        s, _, p, _ = note
+        overtone = c < conf_below and any(abs(s2 - s) <= radius and c2 > c
+                                          for d in OVERTONES for s2, c2 in by_pitch.get(p - d, ()))
+        if not overtone:
+            kept.append(note)
+    return kept
+
+
 @dataclass
 class DecodedNote:
     start: int  # global frame index
@@ -178,7 +209,7 @@ class SegmentDecoder:
     def _segment(self, core_end: int) -> list[DecodedNote]:
         lo = self.base
         frames, onsets = self.frames, self.onsets
-        raw = decode_notes(frames, onsets, self.params)
+        raw = drop_overtones(decode_notes(frames, onsets, self.params), onsets, self.params.overtone_conf)
         kept = [DecodedNote(s + lo, e + lo, p, a, note_confidence(onsets, s, p))
                 for s, e, p, a in raw if self.core_start <= s + lo < core_end]
         self.core_start = core_end
