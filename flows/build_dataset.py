@@ -21,7 +21,8 @@ from apfd.dataset.catalog import CatalogEntry, allowed_roots, check_inside
 from apfd.dataset.fetch import Downloader, is_url
 from apfd.errors import ApfdError, InputError
 from apfd.tasks.parameters import checked
-from apfd.dataset.plan import (build_summary, corrections_file, extract_key, failed_row, gather_entries, kept_row,
+from apfd.dataset.plan import (build_summary, check_transcription, corrections_file, extract_key, failed_row,
+                               gather_entries, kept_row,
                                plan_build, reason, sha256_or_none, with_corrections)
 from apfd.fingerprint import code_version
 from apfd.flows.extract import run_video
@@ -89,7 +90,8 @@ def process_video(entry: CatalogEntry, work_dir: Path, params: PipelineParams, h
         if held == (key, "ok"):
             log.info("%s: unchanged since the last commit, not recomputed", entry.video_id)
             return {"row": kept_row(entry.video_id, key), "notes": None, "recomputed": False}
-        inputs = VideoInputs(entry.video_id, files["video"], files["midi"], files.get("audio"), entry.offset)
+        check_transcription(entry)
+        inputs = VideoInputs(entry.video_id, files["video"], files.get("midi"), files.get("audio"), entry.offset)
         # each stage's cache record is written as soon as the stage ends (EAGER), as it is in the
         # extract flow, not only when this whole task ends: a crash or a failing later stage keeps them
         with transaction(commit_mode=CommitMode.EAGER):

@@ -42,7 +42,7 @@ def run_video(inputs: VideoInputs, params: PipelineParams, out_dir: Path) -> Vid
 
 
 @flow(name="extract", flow_run_name="extract-{video_id}", log_prints=False)
-def extract(video: Path, midi: Path, out_dir: Path, video_id: str | None = None, audio: Path | None = None,
+def extract(video: Path, midi: Path | None, out_dir: Path, video_id: str | None = None, audio: Path | None = None,
             offset: float | None = None, mode: str = "improved", frame_step: int = 1,
             track_every: int | None = None, model_frames: str | None = None) -> dict:
     """Extract one video into ``out_dir``; returns its ``video.json`` as a dict. A SIGTERM (a worker's

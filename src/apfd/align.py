@@ -1,10 +1,12 @@
 """MIDI-to-video alignment: ``video_time = midi_time + offset``.
 
-Three ways, recorded in ``video.json`` as ``alignment_method``:
+Four ways, recorded in ``video.json`` as ``alignment_method``:
 - ``given``: the caller's ``--offset``;
 - ``audio``: the paper's method: the first audio onset above a threshold is the
   first MIDI onset, then the offset is refined within +-1 s in frame steps by how
   well the fingertips sit on the pressed keys;
+- ``audio_clock``: the notes were transcribed from the sound aligned with the video: offset 0,
+  refined within +-0.5 s by the same score (:func:`align_from_clock`);
 - ``video_search``: no usable audio: the same score searched over every offset
   that puts some note inside the video (the video may start before the MIDI's
   first note or after it: a clip from the middle of a performance), coarse on a
@@ -59,6 +61,8 @@ class Alignment:
     def ambiguous(self) -> bool:
         """Another offset fits about as well, or the best is at the edge of the range (the number of
         notes, which ``reliable`` also asks for, is the pairing test's to judge)."""
+        if self.method == "audio_clock":  # the offset is the sound's own clock: the search only refines it
+            return False
         return self.at_edge or (self.peak_margin is not None and self.peak_margin < MIN_RELIABLE_MARGIN)
 
     def ambiguity(self) -> str:
@@ -245,6 +249,19 @@ def align_from_audio(assigner: FingerAssigner, notes: Notes, audio_onset_s: floa
     duration_s = assigner.n_frames / assigner.fps
     return Alignment(best, "audio", score, _margin(offsets, scores, best, exclude_s=0.2), curve,
                      audio_onset_s=audio_onset_s, notes_in_video=notes_inside(notes, best, duration_s))
+
+
+CLOCK_RADIUS_S = 0.5  # a sound track's lag behind its picture, searched around 0
+
+
+def align_from_clock(assigner: FingerAssigner, notes: Notes, radius_s: float = CLOCK_RADIUS_S) -> Alignment:
+    """Notes transcribed from the video's own sound (or an audio file aligned with it) are on the
+    video's clock: offset 0, refined within +-``radius_s`` by the fingertips (the track's lag)."""
+    best, score, offsets, scores = refine(assigner, notes, 0.0, radius_s)
+    curve = list(zip(offsets.tolist(), scores.tolist()))
+    duration_s = assigner.n_frames / assigner.fps
+    return Alignment(best, "audio_clock", score, _margin(offsets, scores, best, exclude_s=0.2), curve,
+                     notes_in_video=notes_inside(notes, best, duration_s))
 
 
 def estimate_drift(assigner: FingerAssigner, notes: Notes, offset: float, n_segments: int = 4,

@@ -39,6 +39,9 @@ class Settings(BaseSettings):
     task_runner: Literal["threads", "dask"] = "threads"
     dask_address: str | None = None  # e.g. tcp://host:8786; given alone, it implies task_runner=dask
     max_workers: int = Field(default=2, ge=1, le=256)  # videos at once (threads, or a temporary Dask cluster's workers)
+    # videos without MIDI (catalog entries without ``midi``, inbox videos with sound and no NAME.mid) get
+    # their notes from a transcription of their sound; unset: on where the transcription model is installed
+    transcribe: bool | None = None
 
     @field_validator("home", "dataset", "work", "cache", "prefect_home", "catalog", "inbox", "corrections",
                      "shared_data", mode="before")
@@ -83,6 +86,15 @@ class Settings(BaseSettings):
                                  "not threads (unset one of them)")
             self.task_runner = "dask"
         return self
+
+    @property
+    def transcription_on(self) -> bool:
+        """``transcribe``, or (unset) whether the transcription model is installed."""
+        if self.transcribe is not None:
+            return self.transcribe
+        from apfd.transcribe.model import available
+
+        return available()
 
     @property
     def dataset_dir(self) -> Path:

@@ -1,6 +1,6 @@
 """The one data contract: per-note and per-video schemas, used by every reader and writer.
 
-``notes.parquet`` (one row per MIDI note) and ``video.json`` (one object per video)
+``notes.parquet`` (one row per note: the recorded MIDI's, or the transcription's) and ``video.json`` (one object per video)
 are what ``apfd extract`` writes; the Delta tables ``notes`` and ``videos`` of the
 dataset hold the same columns (``videos`` flattens ``video.json`` and adds the
 build's bookkeeping). Finger order in ``probs`` is L1..L5, R1..R5.
@@ -46,8 +46,15 @@ NOTES_SCHEMA = pa.schema(
         pa.field("probs", pa.list_(pa.float32(), N_FINGERS)),
         pa.field("n_frames", pa.int16(), nullable=False),
         pa.field("status", pa.string(), nullable=False),
+        #: how sure the transcription is that the note was played (its onset posterior, [0, 1]);
+        #: null for notes of a recorded MIDI (no transcription: the instrument recorded them)
+        pa.field("transcription_confidence", pa.float32()),
     ]
 )
+#: columns a notes table written before they existed may lack (read as null)
+ADDED_NOTE_COLUMNS = ("transcription_confidence",)
+#: where a video's notes came from: its recorded MIDI, or a transcription of its sound
+MIDI_SOURCES = ("recorded", "transcribed")
 
 #: Columns of the dataset's ``videos`` Delta table (one row per video and build).
 VIDEOS_SCHEMA = pa.schema(
@@ -75,8 +82,10 @@ VIDEOS_SCHEMA = pa.schema(
         pa.field("title", pa.string()),
         pa.field("composer", pa.string()),
         pa.field("licence", pa.string()),
+        pa.field("midi_source", pa.string()),  # 'recorded' | 'transcribed' (null: a failed video's row)
     ]
 )
+ADDED_VIDEO_COLUMNS = ("midi_source",)
 
 
 class KeyboardOrientation(BaseModel):
@@ -122,6 +131,10 @@ class VideoMeta(BaseModel):
     timings_s: dict[str, float]
     alignment: dict[str, Any] = Field(default_factory=dict)
     hands: dict[str, Any] = Field(default_factory=dict)
+    #: 'recorded' (the MIDI given with the video; a video.json without the field) or 'transcribed'
+    midi_source: Literal["recorded", "transcribed"] = "recorded"
+    #: the transcription's model, parameters and timings (``apfd.transcribe``); null when recorded
+    transcription: dict[str, Any] | None = None
 
     @field_validator("mean_log_confidence", mode="before")
     @classmethod
@@ -130,8 +143,21 @@ class VideoMeta(BaseModel):
         return float("-inf") if v is None else v
 
 
+def with_added_columns(table: pa.Table, schema: pa.Schema | None = None) -> pa.Table:
+    """``table`` with the columns added to the contract since it was written, as nulls
+    (:data:`ADDED_NOTE_COLUMNS`; ``midi_source`` for a ``videos`` table)."""
+    schema = schema or NOTES_SCHEMA
+    added = ADDED_NOTE_COLUMNS if schema is NOTES_SCHEMA else ADDED_VIDEO_COLUMNS
+    for name in added:
+        if name not in table.column_names:
+            field = schema.field(name)
+            table = table.append_column(field, pa.nulls(table.num_rows, field.type))
+    return table
+
+
 def validate_notes(table: pa.Table) -> pa.Table:
     """Cast to the contract schema and check the invariants; raises ValueError."""
+    table = with_added_columns(table)  # a table from before a column was added: null
     missing = [n for n in NOTES_SCHEMA.names if n not in table.column_names]
     if missing:
         raise ValueError(f"notes table lacks columns {missing}")

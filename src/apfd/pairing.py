@@ -200,14 +200,23 @@ def shuffled_within(notes: Notes, rng: np.random.Generator, window_s: float = NU
     return Notes(notes.onset, notes.offset, pitch, notes.velocity)
 
 
-def check_pairing(assigner: FingerAssigner, notes: Notes, offset: float, seed: int = 0) -> Pairing:
+#: transcribed notes the test looks at: those the transcription is this sure of (its false notes, an
+#: overtone taken for a key, have no finger on their key and would read as another clock's)
+MIN_TRANSCRIPTION_CONFIDENCE = 0.8
+
+
+def check_pairing(assigner: FingerAssigner, notes: Notes, offset: float, seed: int = 0,
+                  tested: np.ndarray | None = None) -> Pairing:
     """The pairing test of ``notes`` at ``offset`` against ``assigner``'s fingertips (module doc).
 
     Only the notes near the video are looked at (a MIDI hours long on a clip of seconds costs what
-    the clip's notes cost); the others keep support 1 and are ``outside_video`` anyway."""
+    the clip's notes cost), and of those only the ``tested`` ones where given (transcribed notes:
+    the sure ones, :data:`MIN_TRANSCRIPTION_CONFIDENCE`); the others keep support 1."""
     t = notes.onset + offset
     duration = assigner.n_frames / assigner.fps
     near = (t >= -NEAR_VIDEO_S) & (t < duration + NEAR_VIDEO_S)
+    if tested is not None:
+        near &= np.asarray(tested, bool)
     sub = Notes(notes.onset[near], notes.offset[near], notes.pitch[near], notes.velocity[near])
     result = _check(assigner, sub, offset, seed, _coverage(assigner, notes, offset))
     support = np.ones(len(notes))

@@ -467,6 +467,7 @@ def notes_table(video_id: str, notes: Notes, offset: float | np.ndarray, probs: 
             "probs": pa.array(probs_list, NOTES_SCHEMA.field("probs").type),
             "n_frames": n_frames.astype(np.int16),
             "status": status.astype(str).tolist(),
+            "transcription_confidence": pa.nulls(n, pa.float32()),  # recorded MIDI (set for transcribed notes)
         },
         schema=NOTES_SCHEMA,
     )

@@ -19,7 +19,12 @@ app = typer.Typer()
 @one_line_errors
 def evaluate(pred: Annotated[Path, typer.Argument(help="predicted notes.parquet", metavar="PRED")],
              truth: Annotated[Path, typer.Argument(help="truth notes (.parquet or .jsonl)", metavar="TRUTH")],
-             as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False) -> None:
+             as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
+             truth_offset: Annotated[Optional[float], typer.Option(
+                 "--truth-offset", help="seconds added to the truth's onsets before matching: a recorded "
+                                        "MIDI's truth against notes transcribed from the video's sound "
+                                        "(whose onset_s is the sound's clock): the MIDI-to-video offset")] = None,
+             ) -> None:
     """Accuracy and precision/recall/F1 at confidence thresholds 0, 0.5, 0.9 (paper's Table 1), and the
     reliability diagram's bins (notes, mean confidence, accuracy per tenth of confidence)."""
     from apfd.assignment.evaluate import evaluate as run, load_fingering
@@ -28,7 +33,13 @@ def evaluate(pred: Annotated[Path, typer.Argument(help="predicted notes.parquet"
     if pred.suffix.lower() == ".jsonl" and truth.suffix.lower() != ".jsonl":
         raise InputError(f"PRED {pred.name} is a JSON-lines truth file and TRUTH {truth.name} is not: "
                          "the two are swapped? (apfd eval PRED_NOTES TRUTH_NOTES)")
-    result = run(load_fingering(pred), load_fingering(truth))
+    if truth_offset is None:
+        result = run(load_fingering(pred), load_fingering(truth))
+    else:
+        import polars as pl
+
+        shifted = load_fingering(truth).with_columns(pl.col("onset_s") + float(truth_offset))
+        result = run(load_fingering(pred), shifted)
     if as_json:
         print(json.dumps(result))
         return

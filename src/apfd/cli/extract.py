@@ -27,11 +27,13 @@ def sample(out_dir: Annotated[Path, typer.Option("--out", help="folder to write 
 
 
 @app.command(epilog=examples("apfd extract sample/video.mp4 --midi sample/midi.mid --out sample/out",
+                             "apfd extract recital.mp4 --out out   # no MIDI: the notes are transcribed from its sound",
                              "apfd extract take.mp4 --midi take.mid --audio take.wav --out out --overlay out/overlay.mp4"))
 @one_line_errors
 def extract(video: Annotated[Path, typer.Argument(help="performance video (top-down view)", metavar="VIDEO")],
-            midi: Annotated[Path, typer.Option("--midi", help="MIDI recorded with the video")],
             out_dir: Annotated[Path, typer.Option("--out", help="folder for notes.parquet and video.json")],
+            midi: Annotated[Optional[Path], typer.Option("--midi", help="MIDI recorded with the video (without it: "
+                                                        "the notes are transcribed from --audio or the video's sound)")] = None,
             audio: Annotated[Optional[Path], typer.Option(help="audio aligned with the video")] = None,
             offset: Annotated[Optional[float], typer.Option(help="known MIDI-to-video offset in seconds")] = None,
             video_id: Annotated[Optional[str], typer.Option("--video-id", help="id (default: the file name; "
@@ -51,13 +53,16 @@ def extract(video: Annotated[Path, typer.Argument(help="performance video (top-d
                                                      "stands out (every measured note's status is 'unaligned')")] = False,
             ) -> None:
     """Assign a finger distribution to every note of one video. A MIDI that does not match the video
-    (another piece or take, another video's MIDI) is refused."""
+    (another piece or take, another video's MIDI) is refused. Without --midi the notes are transcribed
+    from the sound (--audio, else the video's sound track; video.json's midi_source says 'transcribed')."""
     from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn, TimeRemainingColumn
 
     from apfd.pipeline.params import PipelineParams, VideoInputs
     from apfd.pipeline.run import extract_video
 
     inputs = VideoInputs.of(video, midi, video_id=video_id, audio=audio, offset=offset)
+    if midi is None:
+        check_transcribable(video, audio)
     params = PipelineParams.of(mode, frame_step, track_every, model_frames,
                                allow_unreliable_keyboard=allow_unreliable_keyboard,
                                allow_unreliable_alignment=allow_unreliable_alignment)
@@ -81,6 +86,23 @@ def extract(video: Annotated[Path, typer.Argument(help="performance video (top-d
               f"({meta.alignment_method}), mean log confidence {meta.mean_log_confidence:.3f} -> {out_dir}", highlight=False)
     if overlay is not None:
         out.print(f"wrote {overlay}, {', '.join(map(str, overlay_companions(overlay)))}", highlight=False)
+
+
+def check_transcribable(video: Path, audio: Path | None) -> None:
+    """Without a MIDI the sound is transcribed: InputError (one line) when there is none, or the
+    transcription model is not installed."""
+    from apfd.errors import InputError
+    from apfd.transcribe.audio import has_sound
+    from apfd.transcribe.model import available, model_dir
+    from apfd.video import check_file
+
+    source = check_file(audio, "audio file") if audio is not None else check_file(video, "video")
+    if not has_sound(source):
+        raise InputError(f"no --midi given and {source} has no sound track to transcribe the notes from "
+                         "(pass --midi, or --audio with the performance's sound)")
+    if not available():
+        raise InputError(f"no --midi given and the transcription model is not installed in {model_dir()} "
+                         "(pass --midi, or run models/export_transcription.py)")
 
 
 def overlay_companions(overlay: Path) -> tuple[Path, Path]:

@@ -13,7 +13,7 @@ import pyarrow.parquet as pq
 
 from apfd.dataset import tables as ds
 from apfd.outputs.charts import bars_png, histogram_png
-from apfd.contract import FINGERS, NOTES_SCHEMA, VIDEOS_SCHEMA
+from apfd.contract import FINGERS, NOTES_SCHEMA, VIDEOS_SCHEMA, with_added_columns
 from apfd.errors import InputError
 
 
@@ -96,7 +96,7 @@ def write_scores(notes: pl.DataFrame, videos: pl.DataFrame, folder: Path) -> int
         table = notes.filter(pl.col("video_id") == r["video_id"]).sort("note_index")
         if table.height == 0:
             continue
-        svg = score_svg(table.to_arrow().cast(NOTES_SCHEMA), r.get("title") or r["video_id"], r.get("composer"))
+        svg = score_svg(with_added_columns(table.to_arrow()).select(NOTES_SCHEMA.names).cast(NOTES_SCHEMA), r.get("title") or r["video_id"], r.get("composer"))
         if svg is None:
             return n
         folder.mkdir(exist_ok=True)
@@ -141,8 +141,9 @@ def export_version(root: Path, version: str | None, out: Path) -> dict:
     os.umask(umask)
     os.chmod(tmp, 0o777 & ~umask)  # a folder as mkdir makes it, not mkdtemp's 0700
     try:
-        pq.write_table(notes.to_arrow().cast(NOTES_SCHEMA), tmp / "notes.parquet", compression="zstd")
-        videos_arrow = videos.to_arrow()
+        pq.write_table(with_added_columns(notes.to_arrow()).select(NOTES_SCHEMA.names).cast(NOTES_SCHEMA),
+                       tmp / "notes.parquet", compression="zstd")
+        videos_arrow = with_added_columns(videos.to_arrow(), VIDEOS_SCHEMA)
         pq.write_table(videos_arrow.select(VIDEOS_SCHEMA.names), tmp / "videos.parquet", compression="zstd")
         confidence_histogram(notes["confidence"].cast(pl.Float64).fill_null(np.nan).to_numpy(),
                              tmp / "confidence_histogram.png")

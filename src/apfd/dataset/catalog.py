@@ -7,6 +7,10 @@
          title: Prelude in C, composer: J.S. Bach, licence: CC0}
       - {video_id: yt-123, video: "https://www.youtube.com/watch?v=...", midi: midi/yt-123.mid}
 
+An entry without ``midi`` gets its notes from a transcription of its sound (``audio``, else the
+video's own track) when transcription is on (``APFD_TRANSCRIBE``; on by default where the model is
+installed); otherwise the build records it as failed, with the reason.
+
 ``video``/``midi``/``audio`` are paths (relative to the catalog's folder) or URLs
 (https, http, file). Values are normalised before any check (scheme in any letter case,
 ``file:`` in every spelling, percent-encoding decoded); every local path, a ``file:`` URL's
@@ -36,7 +40,8 @@ class CatalogEntry(BaseModel):
     model_config = ConfigDict(extra="forbid")
     video_id: str
     video: str = Field(max_length=4096)
-    midi: str = Field(max_length=4096)
+    #: absent: the notes are transcribed from the sound (``APFD_TRANSCRIBE``; ``apfd.transcribe``)
+    midi: str | None = Field(default=None, max_length=4096)
     audio: str | None = Field(default=None, max_length=4096)
     offset: float | None = Field(default=None, ge=-3600, le=3600,
                                  description="known MIDI-to-video offset (s); skips alignment")
@@ -159,9 +164,10 @@ def load_catalog(path: Path, roots: list[Path] | None = None) -> list[CatalogEnt
     return out
 
 
-def scan_inbox(inbox: Path) -> list[CatalogEntry]:
-    """Entries for every ``NAME.<video>`` with a ``NAME.mid`` beside it (others wait); a name with two
-    videos (``dup.mp4`` and ``dup.mov``) is taken by neither, with a warning, rather than twice."""
+def scan_inbox(inbox: Path, transcribe: bool = False) -> list[CatalogEntry]:
+    """Entries for every ``NAME.<video>`` with a ``NAME.mid`` beside it (others wait; with
+    ``transcribe``, a video with sound and no MIDI is taken too, its notes to be transcribed); a name
+    with two videos (``dup.mp4`` and ``dup.mov``) is taken by neither, with a warning, rather than twice."""
     inbox = Path(inbox)
     if not inbox.is_dir():
         return []
@@ -177,6 +183,9 @@ def scan_inbox(inbox: Path) -> list[CatalogEntry]:
             continue
         video = videos[0]
         midi = next((video.with_suffix(s) for s in MIDI_SUFFIXES if video.with_suffix(s).is_file()), None)
+        if midi is None and transcribe and (entry := _to_transcribe(video, inbox)) is not None:
+            entries.append(entry)
+            continue
         if midi is None:  # said, not skipped in silence: a video with sound and no MIDI is not extracted yet
             log.warning("inbox: %s has no %s.mid beside it: it waits for its MIDI", video.name, video.stem)
             continue
@@ -185,6 +194,15 @@ def scan_inbox(inbox: Path) -> list[CatalogEntry]:
         entries.append(CatalogEntry(video_id=video.stem, video=str(video.resolve()), midi=str(midi.resolve()),
                                     title=video.stem))
     return entries
+
+
+def _to_transcribe(video: Path, inbox: Path) -> CatalogEntry | None:
+    """The entry of an inbox video without MIDI whose sound can be transcribed (None: it has none)."""
+    from apfd.transcribe.audio import has_sound
+
+    if not is_safe_id(video.stem) or not inside(video, [inbox]) or not has_sound(video):
+        return None
+    return CatalogEntry(video_id=video.stem, video=str(video.resolve()), title=video.stem)
 
 
 def merge_sources(catalog: list[CatalogEntry], inbox: list[CatalogEntry]) -> list[CatalogEntry]:

@@ -43,7 +43,9 @@ def gather_entries(catalog: Path | None, inbox: Path | None, work_dir: Path) -> 
     """The catalog's entries and the inbox's videos; the built-in sample when neither is given."""
     entries = load_catalog(Path(catalog), roots=[Path(inbox)] if inbox else None) if catalog else []
     if inbox:
-        entries = merge_sources(entries, scan_inbox(Path(inbox)))
+        from apfd.config import settings
+
+        entries = merge_sources(entries, scan_inbox(Path(inbox), transcribe=settings().transcription_on))
     if catalog is None and inbox is None:
         entries = [sample_entry(work_dir / "samples" / f"sample-{SAMPLE_SEED}")]
     return entries
@@ -64,8 +66,27 @@ def extract_key(files: dict[str, Path], entry: CatalogEntry, params: PipelinePar
     from apfd.models import model_sha256s
 
     urls = {k: v for k, v in entry.locations().items() if is_url(v)}  # a changed URL is a changed input
+    # no MIDI: the notes come from the transcription model, whose sha256 the key then holds
+    transcriber = [] if files.get("midi") is not None else [{"transcription": transcription_sha256()}]
     return fingerprint(files.get("video"), files.get("midi"), files.get("audio"), corrections, entry.offset,
-                       params, model_sha256s(), code_version(), *([urls] if urls else []))
+                       params, model_sha256s(), code_version(), *([urls] if urls else []), *transcriber)
+
+
+def transcription_sha256() -> str | None:
+    """The pinned transcription model's sha256 (verified), None where it is not installed."""
+    from apfd.transcribe.model import available, verify
+
+    return verify() if available() else None
+
+
+def check_transcription(entry: CatalogEntry) -> None:
+    """An entry without MIDI needs transcription on (``APFD_TRANSCRIBE``); InputError otherwise."""
+    from apfd.config import settings
+    from apfd.errors import InputError
+
+    if entry.midi is None and not settings().transcription_on:
+        raise InputError(f"{entry.video_id} has no MIDI and transcription is off (APFD_TRANSCRIBE, or the "
+                         "transcription model is not installed)")
 
 
 def local_files(entry: CatalogEntry) -> dict[str, Path] | None:

@@ -60,6 +60,7 @@ def video_row(meta: VideoMeta | None, *, video_id: str, extract_key: str, video_
         n_keys=meta.keyboard.n_keys, lowest_pitch=meta.keyboard.lowest_pitch, n_notes=meta.n_notes,
         piece_confidence=meta.piece_confidence, mean_log_confidence=meta.mean_log_confidence,
         models=json.dumps(meta.models, sort_keys=True), video_json=meta.model_dump_json(),
+        midi_source=meta.midi_source,
     )
     return row
 
@@ -123,7 +124,9 @@ def _replace(path: Path, rows: pa.Table, ids: list[str], props: CommitProperties
     if _load(path) is None:
         write_deltalake(str(path), rows, mode="append", commit_properties=props)
     else:
-        write_deltalake(str(path), rows, mode="overwrite", predicate=_in_list(ids), commit_properties=props)
+        # merge: a table written before a column was added to the contract gains it (null in old rows)
+        write_deltalake(str(path), rows, mode="overwrite", predicate=_in_list(ids), commit_properties=props,
+                        schema_mode="merge")
 
 
 COMMIT_ATTEMPTS = 5
@@ -221,6 +224,8 @@ def _commit_once(root: Path, videos: list[dict], notes: list[pa.Table], metadata
     if keep_ids and _load(notes_path(root)) is not None:  # written back as they are: the overwrite keeps them
         kept = pl.read_delta(str(notes_path(root))).filter(pl.col("video_id").is_in(keep_ids)).to_arrow()
         if kept.num_rows:
+            for name in (n for n in new_notes.schema.names if n not in kept.column_names):  # older rows: null
+                kept = kept.append_column(name, pa.nulls(kept.num_rows, new_notes.schema.field(name).type))
             new_notes = pa.concat_tables([new_notes, kept.select(new_notes.schema.names).cast(new_notes.schema)])
     name = version_name or next_version_name(root)
     props = CommitProperties(custom_metadata={

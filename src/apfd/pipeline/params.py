@@ -49,20 +49,21 @@ def safe_video_id(video_id: str | None, video: Path) -> str:
 
 @dataclass(frozen=True)
 class VideoInputs:
-    """One performance: its files and what is known about it (``offset``: MIDI-to-video, if known)."""
+    """One performance: its files and what is known about it (``offset``: MIDI-to-video, if known).
+    Without ``midi`` the notes are transcribed from the sound (``audio``, else the video's track)."""
 
     video_id: str
     video: Path
-    midi: Path
+    midi: Path | None
     audio: Path | None = None
     offset: float | None = None
 
     @classmethod
-    def of(cls, video: Path, midi: Path, *, video_id: str | None = None, audio: Path | None = None,
+    def of(cls, video: Path, midi: Path | None, *, video_id: str | None = None, audio: Path | None = None,
            offset: float | None = None) -> "VideoInputs":
         if offset is not None and not (math.isfinite(float(offset)) and abs(float(offset)) <= MAX_OFFSET_S):
             raise InputError(f"offset must be a finite number of seconds within +-{MAX_OFFSET_S:g}, not {offset}")
-        return cls(safe_video_id(video_id, Path(video)), Path(video), Path(midi),
+        return cls(safe_video_id(video_id, Path(video)), Path(video), Path(midi) if midi is not None else None,
                    Path(audio) if audio is not None else None, None if offset is None else float(offset))
 
 

@@ -87,6 +87,7 @@ def describe_video(values: dict[str, Any], params: PipelineParams, models: dict[
                    timings: dict[str, float]) -> VideoMeta:
     """``video.json`` from the stages' values."""
     info, al, result = values["info"], values["alignment"], values["assignment"]
+    transcription = values.get("transcription")
     return VideoMeta(
         video_id=values["video_id"],
         fps=info.fps,
@@ -106,6 +107,8 @@ def describe_video(values: dict[str, Any], params: PipelineParams, models: dict[
         assignment={**dataclasses.asdict(params.assign), "calibration": result.calibration,
                     "unsure": result.unsure},
         source_video=str(Path(values["video"]).resolve()),  # so `apfd overlay DIR` / `review DIR` find it
+        midi_source="recorded" if transcription is None else "transcribed",
+        transcription=None if transcription is None else transcription.info,
     )
 
 

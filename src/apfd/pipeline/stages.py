@@ -66,8 +66,22 @@ class Assignment:
     unsure: list[dict] | None = None
 
 
-def read_inputs(video: Path, midi: Path) -> tuple[VideoInfo, Notes]:
-    """Probe the video (within the configured limits) and read the MIDI."""
+def transcribe_sound(video: Path, midi: Path | None, audio: Path | None,
+                     progress: Progress | None = None):
+    """Without a MIDI: the notes transcribed from the sound (``audio``, else the video's own track;
+    ``apfd.transcribe``); with one: None. InputError when there is no sound to transcribe."""
+    if midi is not None:
+        return None
+    from apfd.transcribe.run import transcribe
+
+    source = check_file(audio, "audio file") if audio is not None else check_file(video, "video")
+    report = (lambda done, total: progress("transcribe", int(done), max(1, int(round(total))))) if progress else None
+    return transcribe(source, progress=report)
+
+
+def read_inputs(video: Path, midi: Path | None, transcription=None) -> tuple[VideoInfo, Notes]:
+    """Probe the video (within the configured limits) and read the MIDI (or take the transcription's
+    notes)."""
     from apfd.config import settings
 
     s = settings()
@@ -78,6 +92,10 @@ def read_inputs(video: Path, midi: Path) -> tuple[VideoInfo, Notes]:
     if info.width * info.height > s.max_pixels:
         raise InputError(f"video frames are {info.width}x{info.height}, over the limit of {s.max_pixels} pixels "
                          f"(APFD_MAX_PIXELS): {video}")
+    if midi is None:
+        if transcription is None or not len(transcription):
+            raise InputError(f"no MIDI given and no note could be transcribed from the sound of {video}")
+        return info, transcription.notes
     return info, read_midi(midi)
 
 
@@ -147,7 +165,7 @@ def hands_and_alignment(info: VideoInfo, keyboard: KeyboardGeometry, notes: Note
     scripts and experiments that want a video's hands (on a keyboard of their own) without the
     rest of the pipeline."""
     values: dict[str, Any] = dict(info=info, keyboard=keyboard, notes=notes, tracker=tracker, offset=offset,
-                                  audio=audio, frame_step=frame_step, assign=assign)
+                                  audio=audio, frame_step=frame_step, assign=assign, transcription=None)
     names = [s.name for s in STAGES]
     for stage in STAGES[names.index("hands-survey") : names.index("refine-offset") + 1]:
         out = stage.fn(**{name: values[name] for name in stage.reads})
@@ -194,9 +212,9 @@ def build_survey_assigner(info: VideoInfo, keyboard: KeyboardGeometry, survey, a
 
 
 def find_survey_offset(info: VideoInfo, notes: Notes, survey_assigner: FingerAssigner, offset: float | None,
-                       audio: Path | None) -> alignment.Alignment:
+                       audio: Path | None, transcription=None) -> alignment.Alignment:
     """:func:`find_offset` on the survey's track."""
-    return find_offset(info, notes, survey_assigner, offset, audio)
+    return find_offset(info, notes, survey_assigner, offset, audio, transcribed=transcription is not None)
 
 
 def refine_offset(notes: Notes, assigner: FingerAssigner, survey_alignment: alignment.Alignment,
@@ -209,10 +227,16 @@ def refine_offset(notes: Notes, assigner: FingerAssigner, survey_alignment: alig
 
 
 def find_offset(info: VideoInfo, notes: Notes, assigner: FingerAssigner, offset: float | None,
-                audio: Path | None) -> alignment.Alignment:
-    """The MIDI-to-video offset: given, from the audio's first onset, or searched from the video."""
+                audio: Path | None, transcribed: bool = False) -> alignment.Alignment:
+    """The MIDI-to-video offset: given, from the audio's first onset, or searched from the video.
+    Transcribed notes are on the sound's own clock: offset 0, refined by the video
+    (``alignment.align_from_clock``)."""
     if offset is not None:
         return alignment.Alignment(float(offset), "given")
+    if transcribed:
+        result = alignment.align_from_clock(assigner, notes)
+        result.drift = alignment.estimate_drift(assigner, notes, result.offset)
+        return result
     source = check_file(audio, "audio file") if audio is not None else (info.path if info.has_audio else None)
     result = None
     if source is not None:
@@ -226,52 +250,77 @@ def find_offset(info: VideoInfo, notes: Notes, assigner: FingerAssigner, offset:
 
 
 def check_alignment(notes: Notes, assigner: FingerAssigner, alignment: alignment.Alignment,
-                    allow_unreliable_alignment: bool = False) -> Pairing:
+                    allow_unreliable_alignment: bool = False, transcription=None) -> Pairing:
     """The pairing test (``apfd.pairing``) at the found offset: a MIDI that fails it, or an offset
     the search could not single out, raises ``UnpairedMidiError`` unless ``allow_unreliable_alignment``
     (then ``assign_fingers`` marks every note ``unaligned``). A found offset needs the test's evidence;
-    a given one with too few notes to test is taken as given."""
-    result = pairing.check_pairing(assigner, notes, alignment.offset)
+    a given one with too few notes to test is taken as given. Of transcribed notes the test looks at the
+    sure ones (``pairing.MIN_TRANSCRIPTION_CONFIDENCE``)."""
+    tested = None if transcription is None else transcription.confidence >= pairing.MIN_TRANSCRIPTION_CONFIDENCE
+    result = pairing.check_pairing(assigner, notes, alignment.offset, tested=tested)
     problems = [result.describe()] if result.verdict == "unpaired" else []
     if alignment.method != "given" and (result.verdict == "untested" or alignment.ambiguous):
         problems.append(result.describe() if result.verdict == "untested" else alignment.ambiguity())
     if problems and not allow_unreliable_alignment:
-        raise UnpairedMidiError("the MIDI does not match the video: " + "; ".join(problems)
+        what = ("the MIDI does not match the video: " if transcription is None else
+                "the notes transcribed from the sound do not match the video (a sound track of another take?): ")
+        raise UnpairedMidiError(what + "; ".join(problems)
                                 + " (--allow-unreliable-alignment goes on and marks every note)")
     result.accepted = not problems
     return result
 
 
 def assign_fingers(video_id: str, notes: Notes, assigner: FingerAssigner,
-                   alignment: alignment.Alignment, pairing: Pairing | None = None) -> Assignment:
+                   alignment: alignment.Alignment, pairing: Pairing | None = None,
+                   transcription=None) -> Assignment:
     """Every note's distribution over the ten fingers at the found offset (on the fitted clock line
     where the drift is worth a frame), as the contract's table; with the pairing test's result, a
     note's confidence is capped by its alignment support, and with an alignment that failed the
-    test every measured note is ``unaligned``."""
+    test every measured note is ``unaligned``. Transcribed notes carry their
+    ``transcription_confidence``, and a note's finger confidence is multiplied by it (the finger
+    is only as sure as the note it belongs to)."""
     drifts = pairing is not None and pairing.drift_matters(assigner.fps)
     offsets = pairing.offsets(notes) if drifts else alignment.offset
     probs, n_frames, status = assigner.distributions(notes, offsets)
     if pairing is not None:
         probs, status = pairing.apply(probs, status)
-    table = validate_notes(notes_table(video_id, notes, offsets, probs, n_frames, status))
+    table = notes_table(video_id, notes, offsets, probs, n_frames, status)
+    if transcription is not None:
+        table = with_transcription_confidence(table, transcription.confidence)
+    table = validate_notes(table)
     conf = np.array([np.nan if c is None else c for c in table.column("confidence").to_pylist()], dtype=np.float64)
     pc, mlc = piece_confidence(conf)
     calibration = assigner.calibration.to_json() if assigner.calibration is not None else None
     return Assignment(table, pc, mlc, calibration, assigner.unsure)
 
 
+def with_transcription_confidence(table: pa.Table, note_conf: np.ndarray) -> pa.Table:
+    """The table with ``transcription_confidence`` set and ``confidence`` multiplied by it."""
+    note_conf = np.asarray(note_conf, np.float32)
+    conf = table.column("confidence").to_numpy(zero_copy_only=False).astype(np.float64)
+    joint = pa.array([None if np.isnan(c) else float(c * t) for c, t in zip(conf, note_conf)], pa.float32())
+    table = table.set_column(table.schema.get_field_index("confidence"), "confidence", joint)
+    col = pa.array(note_conf, pa.float32())
+    if "transcription_confidence" in table.column_names:
+        return table.set_column(table.schema.get_field_index("transcription_confidence"),
+                                "transcription_confidence", col)
+    return table.append_column("transcription_confidence", col)
+
+
 #: The pipeline. Values available before the first stage: the fields of ``VideoInputs``
 #: (video_id, video, midi, audio, offset) and of ``PipelineParams`` (assign, tracker,
 #: frame_step, keyboard_frames, seed).
 STAGES: tuple[Stage, ...] = (
-    Stage("read-inputs", read_inputs, reads=("video", "midi"), adds=("info", "notes"), io=True),
+    Stage("transcribe", transcribe_sound, reads=("video", "midi", "audio"), adds=("transcription",), io=True,
+          progress=True),
+    Stage("read-inputs", read_inputs, reads=("video", "midi", "transcription"), adds=("info", "notes"), io=True),
     Stage("keyboard", find_keyboard, reads=("info", "notes", "keyboard_frames", "seed", "allow_unreliable_keyboard"),
           adds=("keyboard",)),
     Stage("hands-survey", survey_hands, reads=("info", "keyboard", "frame_step", "tracker"), adds=("survey",),
           progress=True),
     Stage("survey-scorer", build_survey_assigner, reads=("info", "keyboard", "survey", "assign"),
           adds=("survey_assigner",), cached=False),
-    Stage("align", find_survey_offset, reads=("info", "notes", "survey_assigner", "offset", "audio"),
+    Stage("align", find_survey_offset, reads=("info", "notes", "survey_assigner", "offset", "audio", "transcription"),
           adds=("survey_alignment",)),
     Stage("hands", track_hands, reads=("info", "keyboard", "notes", "survey", "survey_alignment", "tracker"),
           adds=("track",), progress=True),
@@ -279,8 +328,10 @@ STAGES: tuple[Stage, ...] = (
           cached=False),
     Stage("refine-offset", refine_offset, reads=("notes", "assigner", "survey_alignment", "track"),
           adds=("alignment",), cached=False),
-    Stage("pairing", check_alignment, reads=("notes", "assigner", "alignment", "allow_unreliable_alignment"),
+    Stage("pairing", check_alignment, reads=("notes", "assigner", "alignment", "allow_unreliable_alignment",
+                                             "transcription"),
           adds=("pairing",), cached=False),
-    Stage("assign-fingers", assign_fingers, reads=("video_id", "notes", "assigner", "alignment", "pairing"),
+    Stage("assign-fingers", assign_fingers, reads=("video_id", "notes", "assigner", "alignment", "pairing",
+                                                   "transcription"),
           adds=("assignment",)),
 )

@@ -98,6 +98,7 @@ def truth_table(notes: list[Note], offset: float, video_id: str) -> pa.Table:
         "probs": probs,
         "n_frames": [1] * k,
         "status": ["ok"] * k,
+        "transcription_confidence": [None] * k,
     }, schema=NOTES_SCHEMA)
 
 
