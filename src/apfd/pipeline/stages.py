@@ -213,7 +213,12 @@ def build_survey_assigner(info: VideoInfo, keyboard: KeyboardGeometry, survey, a
 
 def find_survey_offset(info: VideoInfo, notes: Notes, survey_assigner: FingerAssigner, offset: float | None,
                        audio: Path | None, transcription=None) -> alignment.Alignment:
-    """:func:`find_offset` on the survey's track."""
+    """:func:`find_offset` on the survey's track; of transcribed notes, the sure ones
+    (``pairing.MIN_TRANSCRIPTION_CONFIDENCE``: a false note has no finger to place it)."""
+    if transcription is not None:
+        sure = transcription.confidence >= pairing.MIN_TRANSCRIPTION_CONFIDENCE
+        if sure.sum() >= alignment.MIN_RELIABLE_NOTES:
+            notes = Notes(notes.onset[sure], notes.offset[sure], notes.pitch[sure], notes.velocity[sure])
     return find_offset(info, notes, survey_assigner, offset, audio, transcribed=transcription is not None)
 
 
