@@ -10,7 +10,7 @@ export PREFECT_SERVER_ANALYTICS_ENABLED := false
 export PREFECT_LOCAL_STORAGE_PATH ?= $(CURDIR)/.apfd-cache/results
 export PREFECT_RESULTS_PERSIST_BY_DEFAULT := true
 
-.PHONY: run test lint install models models-check eval-synthetic bench bench-refresh bench-mediapipe-env fuzz server worker deploy clean \
+.PHONY: run test lint install models models-check transcription-model transcription-model-check transcription-eval eval-synthetic bench bench-refresh bench-mediapipe-env fuzz server worker deploy clean \
         fingering-model fingering-check fingering-table
 
 $(STAMP): pyproject.toml requirements.lock
@@ -40,6 +40,17 @@ models: $(STAMP)
 models-check: $(STAMP)
 	$(BIN)/pip install -q -c requirements.lock -e '.[dev,train,export]'
 	$(BIN)/python models/export_onnx.py --check
+
+# Re-create models/transcription/ from the pinned basic-pitch wheel (pip only; the file is ONNX already).
+transcription-model: $(STAMP)
+	$(BIN)/python models/export_transcription.py
+
+transcription-model-check: $(STAMP)
+	$(BIN)/python models/export_transcription.py --check
+
+# Note-onset F1 of the transcription on Bach's audio and rendered PIG pieces (needs fluidsynth, fluid-soundfont-gm).
+transcription-eval: $(STAMP)
+	$(BIN)/python scripts/transcription_eval.py
 
 clean:
 	rm -rf .prefect .apfd-cache data

@@ -11,9 +11,14 @@ def test_relative_paths_resolve_against_the_catalog(tmp_path):
     assert entry.video == str((tmp_path / "v.mp4").resolve()) and entry.offset == -6.0
 
 
+def test_an_entry_without_midi_is_one_to_transcribe(tmp_path):
+    (tmp_path / "c.yaml").write_text("videos:\n  - {video_id: a, video: v.mp4}\n")
+    [entry] = load_catalog(tmp_path / "c.yaml")
+    assert entry.midi is None and set(entry.locations()) == {"video"}
+
+
 @pytest.mark.parametrize("text, message", [
     ("videos:\n  - {video_id: ../etc, video: v.mp4, midi: m.mid}\n", "video_id"),
-    ("videos:\n  - {video_id: a, video: v.mp4}\n", "midi"),
     ("videos: [\n", "not valid YAML"),
     ("videos:\n  - {video_id: a, video: v, midi: m, shell: rm}\n", "shell"),
     ("videos:\n  - {video_id: a, video: v, midi: m}\n  - {video_id: a, video: v, midi: m}\n", "duplicate"),

@@ -243,7 +243,8 @@ def contract_rows(draw, n: int) -> dict:
                      ("offset_s", onset + draw(st.floats(0, 100))), ("video_time_s", draw(st.floats(allow_nan=False))),
                      ("velocity", draw(st.integers(0, 127))), ("hand", hand), ("finger", finger),
                      ("pig_finger", pig), ("confidence", conf), ("probs", probs),
-                     ("n_frames", draw(st.integers(0, 32767))), ("status", status)):
+                     ("n_frames", draw(st.integers(0, 32767))), ("status", status),
+                     ("transcription_confidence", draw(st.one_of(st.none(), st.floats(0, 1))))):
             cols[k].append(v)
     order = draw(st.permutations(range(n)))
     return {k: [v[j] for j in order] for k, v in cols.items()}

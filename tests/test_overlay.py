@@ -51,6 +51,7 @@ def notes_table(video_id: str = "tiny", offset: float = -0.25) -> pa.Table:
         rows["probs"].append(probs)
         rows["n_frames"].append(6)
         rows["status"].append(status)
+        rows["transcription_confidence"].append(None)
     return pa.Table.from_pydict(rows, schema=NOTES_SCHEMA)
 
 

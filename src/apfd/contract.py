@@ -183,6 +183,9 @@ def validate_notes(table: pa.Table) -> pa.Table:
             raise ValueError(f"row {i}: hand/finger invalid ({hand!r}, {finger!r})")
         if pig != (finger if hand == "R" else -finger):
             raise ValueError(f"row {i}: pig_finger {pig} disagrees with {hand}{finger}")
+    tc = [c for c in d["transcription_confidence"] if c is not None]
+    if tc and not all(0.0 <= c <= 1.0 for c in tc):  # NaN fails too
+        raise ValueError("transcription_confidence must be in [0, 1] or null")
     idx = np.asarray(d["note_index"])
     if not np.array_equal(np.sort(idx), np.arange(len(idx))):
         raise ValueError("note_index must be 0..n-1")
