@@ -44,7 +44,7 @@ deployments:
 
   - name: one-video
     entrypoint: flows/extract.py:extract
-    description: Extract one video (parameters video, midi, out_dir; optional audio, offset, video_id).
+    description: Extract one video (parameters video, midi, out_dir; optional audio, offset, video_id; midi null transcribes the sound).
     work_pool:
       name: apfd-process
 

@@ -26,7 +26,12 @@ class ContentCache(CachePolicy):
         from apfd.models import model_sha256s
 
         relevant = {k: v for k, v in inputs.items() if k not in self.ignore}
-        return f"{self.stage}-" + fingerprint(self.stage, code_version(), model_sha256s(), relevant)
+        extra = []
+        if self.stage == "transcribe":  # its model is pinned apart from the hand models
+            from apfd.transcribe.model import available, verify
+
+            extra = [{"transcription_model": verify() if available() else None}]
+        return f"{self.stage}-" + fingerprint(self.stage, code_version(), model_sha256s(), relevant, *extra)
 
 
 def retry_on_io(task: Any, task_run: Any, state: Any) -> bool:

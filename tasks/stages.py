@@ -23,11 +23,13 @@ from apfd.video import VideoInfo, content_sha256
 from apfd.tasks.cache import ContentCache, retry_on_io
 
 
-def _hands_progress(video_id: str) -> Progress:
-    """A progress artifact the UI shows while a video's frames are processed."""
+def _hands_progress(video_id: str, stage_name: str = "hands") -> Progress:
+    """A progress artifact the UI shows while a video's frames (or its sound) are processed."""
     from prefect.artifacts import create_progress_artifact, update_progress_artifact
 
-    artifact = create_progress_artifact(0.0, description=f"hand tracking of {video_id}: share of frames done")
+    what = "transcription" if stage_name == "transcribe" else "hand tracking"
+    unit = "seconds of sound" if stage_name == "transcribe" else "frames"
+    artifact = create_progress_artifact(0.0, description=f"{what} of {video_id}: share of {unit} done")
     last = [0]
 
     def progress(stage: str, done: int, total: int) -> None:
@@ -68,7 +70,7 @@ def stage_task(stage: Stage) -> Task:
 
     def run(video_id: str, values: dict[str, Any]) -> Any:
         stop.check()
-        extra = {"progress": _hands_progress(video_id)} if stage.progress else {}
+        extra = {"progress": _hands_progress(video_id, stage.name)} if stage.progress else {}
         reference = _files_read(values)
         out = stage.fn(**values, **extra)
         _unchanged(stage.name, reference, out)  # else the task fails: its result is never cached

@@ -40,6 +40,11 @@ class Transcription:
     def __len__(self) -> int:
         return len(self.notes)
 
+    def fingerprint_parts(self) -> list:
+        """What the later stages' cache keys read of it: the notes and confidences (not the timings)."""
+        return [self.notes, self.confidence, self.duration_s,
+                {k: v for k, v in self.info.items() if k not in ("wall_s", "cpu_s")}]
+
 
 def posteriors(blocks: Iterator[np.ndarray], session, on_batch: Callable[[int], None] | None = None,
                batch: int = BATCH) -> Iterator[tuple[np.ndarray, np.ndarray]]:
