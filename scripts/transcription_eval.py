@@ -77,8 +77,32 @@ def timed_transcribe(path: Path):
     return result, time.process_time() - c0, time.perf_counter() - t0
 
 
+#: another transcriber to compare, run as ``BIN AUDIO OUT.mid`` (``--compare``), e.g. transkun's CLI
+COMPARE: list[str] = []
+
+
+def timed_external(audio: Path):
+    """The ``COMPARE`` command's notes of ``audio``, its children's CPU seconds and wall seconds."""
+    import resource
+
+    from apfd.midi import read_midi
+    from apfd.transcribe.audio import duration_s
+
+    out = audio.with_suffix(".compare.mid")
+    c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run([*COMPARE, str(audio), str(out)], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (c1.ru_utime - c0.ru_utime) + (c1.ru_stime - c0.ru_stime)
+
+    class Result:  # the shape score_file reads
+        notes = read_midi(out)
+        duration_s = duration_s(audio) or 0.0
+    return Result, cpu, time.perf_counter() - t0
+
+
 def score_file(name: str, audio: Path, ref_on, ref_pitch, fit_shift: bool) -> dict:
-    result, cpu, wall = timed_transcribe(audio)
+    result, cpu, wall = timed_external(audio) if COMPARE else timed_transcribe(audio)
     n = result.notes
     shift = fitted_shift(ref_on, ref_pitch, n.onset, n.pitch) if fit_shift else 0.0
     minutes = result.duration_s / 60
@@ -184,7 +208,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--pieces", type=int, default=12, help="PIG pieces 001..N (default 12)")
     ap.add_argument("--json", type=Path, help="write every row and the summary here")
+    ap.add_argument("--compare", help="score this transcriber instead, run as 'CMD AUDIO OUT.mid' (quoted, split "
+                                      "on spaces), e.g. 'transkun --device cpu'")
     args = ap.parse_args(argv)
+    if args.compare:
+        COMPARE[:] = args.compare.split()
     from apfd.midi import read_midi
 
     rows = []
