@@ -265,3 +265,38 @@ def test_inbox_and_catalog_entries_without_midi(sounding_sample, tmp_path, monke
         check_transcription(entry)
     monkeypatch.setenv("APFD_TRANSCRIBE", "true")
     check_transcription(entry)
+
+
+def test_a_dataset_written_before_the_new_columns_gains_them(tmp_path):
+    import polars as pl
+    import pyarrow as pa
+    from deltalake import write_deltalake
+
+    from apfd.contract import NOTES_SCHEMA, VIDEOS_SCHEMA
+    from apfd.dataset import tables as ds
+
+    def notes(vid, n, tc=None):
+        return pa.table({"video_id": [vid] * n, "note_index": pa.array(range(n), pa.int32()),
+                         "pitch": pa.array([60] * n, pa.int16()), "onset_s": [0.1 * i for i in range(n)],
+                         "offset_s": [0.1 * i + 0.05 for i in range(n)], "video_time_s": [0.1 * i for i in range(n)],
+                         "velocity": pa.array([64] * n, pa.int16()), "hand": [None] * n,
+                         "finger": pa.array([None] * n, pa.int8()), "pig_finger": pa.array([None] * n, pa.int8()),
+                         "confidence": pa.array([None] * n, pa.float32()), "probs": [None] * n,
+                         "n_frames": pa.array([0] * n, pa.int16()), "status": ["no_hand"] * n,
+                         "transcription_confidence": pa.array([tc] * n, pa.float32())}, schema=NOTES_SCHEMA)
+
+    old_notes = ds.to_delta_notes(notes("old", 2)).drop_columns(["transcription_confidence"])
+    old_row = {name: None for name in VIDEOS_SCHEMA.names if name != "midi_source"}
+    old_row.update(video_id="old", status="ok", extract_key="k0", n_notes=2)
+    write_deltalake(str(ds.notes_path(tmp_path)), old_notes, mode="append")
+    write_deltalake(str(ds.videos_path(tmp_path)),
+                    pa.Table.from_pylist([old_row], schema=pa.schema([f for f in VIDEOS_SCHEMA if f.name != "midi_source"])),
+                    mode="append")
+    row = {name: None for name in VIDEOS_SCHEMA.names}
+    row.update(video_id="new", status="ok", extract_key="k1", n_notes=3, midi_source="transcribed")
+    assert ds.commit_build(tmp_path, [row], [notes("new", 3, 0.75)], {}, version_name="v1") == "v1"
+    n = pl.read_delta(str(ds.notes_path(tmp_path))).sort("video_id", "note_index")
+    v = pl.read_delta(str(ds.videos_path(tmp_path))).sort("video_id")
+    assert n.filter(pl.col("video_id") == "old")["transcription_confidence"].null_count() == 2
+    assert n.filter(pl.col("video_id") == "new")["transcription_confidence"].to_list() == [0.75] * 3
+    assert v["midi_source"].to_list() == ["transcribed", None]  # new, old
