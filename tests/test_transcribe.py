@@ -300,3 +300,25 @@ def test_a_dataset_written_before_the_new_columns_gains_them(tmp_path):
     assert n.filter(pl.col("video_id") == "old")["transcription_confidence"].null_count() == 2
     assert n.filter(pl.col("video_id") == "new")["transcription_confidence"].to_list() == [0.75] * 3
     assert v["midi_source"].to_list() == ["transcribed", None]  # new, old
+
+
+@pytest.mark.shared
+def test_bach_audio_is_transcribed_to_its_midi(shared_data):
+    """Bach's audio.mp3 (rendered from its MIDI) against the MIDI: onset F1 0.794 when written
+    (scripts/transcription_eval.py), nearly every played note found."""
+    import mir_eval
+
+    from apfd.midi import read_midi
+    from apfd.transcribe.run import transcribe
+
+    bach = shared_data / "pianoray-bach"
+    if not (bach / "audio.mp3").is_file():
+        pytest.skip("pianoray-bach/audio.mp3 not found")
+    ref, result = read_midi(bach / "midi.mid"), transcribe(bach / "audio.mp3")
+    est = result.notes
+    p, r, f, _ = mir_eval.transcription.precision_recall_f1_overlap(
+        np.c_[ref.onset, ref.onset + 0.1], mir_eval.util.midi_to_hz(ref.pitch.astype(float)),
+        np.c_[est.onset, est.onset + 0.1], mir_eval.util.midi_to_hz(est.pitch.astype(float)),
+        onset_tolerance=0.05, offset_ratio=None)
+    assert r >= 0.97 and f >= 0.75, (p, r, f)
+    assert result.info["cpu_s"] < 30  # ~2.3 s for its 133 s on this machine
