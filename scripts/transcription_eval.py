@@ -29,6 +29,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -94,11 +95,8 @@ def timed_external(audio: Path):
     subprocess.run([*COMPARE, str(audio), str(out)], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (c1.ru_utime - c0.ru_utime) + (c1.ru_stime - c0.ru_stime)
-
-    class Result:  # the shape score_file reads
-        notes = read_midi(out)
-        duration_s = duration_s(audio) or 0.0
-    return Result, cpu, time.perf_counter() - t0
+    result = SimpleNamespace(notes=read_midi(out), duration_s=duration_s(audio) or 0.0)  # what score_file reads
+    return result, cpu, time.perf_counter() - t0
 
 
 def score_file(name: str, audio: Path, ref_on, ref_pitch, fit_shift: bool) -> dict:
@@ -208,6 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--pieces", type=int, default=12, help="PIG pieces 001..N (default 12)")
     ap.add_argument("--json", type=Path, help="write every row and the summary here")
+    ap.add_argument("--no-bach", action="store_true", help="the PIG set only")
     ap.add_argument("--compare", help="score this transcriber instead, run as 'CMD AUDIO OUT.mid' (quoted, split "
                                       "on spaces), e.g. 'transkun --device cpu'")
     args = ap.parse_args(argv)
@@ -217,7 +216,9 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = []
     bach = shared() / "pianoray-bach"
-    if (bach / "audio.mp3").is_file():
+    if args.no_bach:
+        pass
+    elif (bach / "audio.mp3").is_file():
         ref = read_midi(bach / "midi.mid")
         row = score_file("bach-audio.mp3", bach / "audio.mp3", ref.onset, ref.pitch, fit_shift=True)
         row["set"] = "bach"
