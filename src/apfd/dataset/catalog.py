@@ -7,6 +7,10 @@
          title: Prelude in C, composer: J.S. Bach, licence: CC0}
       - {video_id: yt-123, video: "https://www.youtube.com/watch?v=...", midi: midi/yt-123.mid}
 
+An entry without ``midi`` gets its notes from a transcription of its sound (``audio``, else the
+video's own track) when transcription is on (``APFD_TRANSCRIBE``; on by default where the model is
+installed); otherwise the build records it as failed, with the reason.
+
 ``video``/``midi``/``audio`` are paths (relative to the catalog's folder) or URLs
 (https, http, file). Values are normalised before any check (scheme in any letter case,
 ``file:`` in every spelling, percent-encoding decoded); every local path, a ``file:`` URL's
@@ -35,7 +39,8 @@ class CatalogEntry(BaseModel):
     model_config = ConfigDict(extra="forbid")
     video_id: str
     video: str = Field(max_length=4096)
-    midi: str = Field(max_length=4096)
+    #: absent: the notes are transcribed from the sound (``APFD_TRANSCRIBE``; ``apfd.transcribe``)
+    midi: str | None = Field(default=None, max_length=4096)
     audio: str | None = Field(default=None, max_length=4096)
     offset: float | None = Field(default=None, ge=-3600, le=3600,
                                  description="known MIDI-to-video offset (s); skips alignment")

@@ -1,7 +1,8 @@
 """The inbox: a folder where dropping ``NAME.mp4`` + ``NAME.mid`` registers the video ``NAME``.
 
 A file without its partner *waits*: a video for its MIDI (:func:`midi_for`, the one rule of what a
-video needs before it is extracted), a MIDI for its video. Each build or refresh lists the waiting
+video needs before it is extracted) unless its sound can be transcribed (``APFD_TRANSCRIBE``: the
+video alone is then an entry), a MIDI for its video. Each build or refresh lists the waiting
 files with how long they have waited (since the file arrived: its last change); one that waits
 longer than ``APFD_INBOX_MAX_WAIT_S`` (default 6 h) becomes a ``failed`` row of the dataset with the
 reason, once (the row keeps its key while the file stays as it is, so later refreshes commit
@@ -71,9 +72,30 @@ def _arrival(path: Path) -> tuple[int, int]:
     return max(st.st_mtime_ns, st.st_ctime_ns), st.st_size
 
 
-def read_inbox(inbox: Path, max_wait_s: float, now: float | None = None) -> InboxState:
-    """The inbox's complete pairs and its waiting files (no logging: :func:`scan_inbox` says them)."""
+def to_transcribe(video: Path, inbox: Path) -> CatalogEntry | None:
+    """The entry of an inbox video without MIDI whose sound can be transcribed (None: it has none)."""
+    from apfd.transcribe.audio import has_sound
+
+    if not is_safe_id(video.stem) or not inside(video, [inbox]) or not has_sound(video):
+        return None
+    return CatalogEntry(video_id=video.stem, video=str(video.resolve()), title=video.stem)
+
+
+def transcribing(transcribe: bool | None) -> bool:
+    """``transcribe`` as given, else the setting (``APFD_TRANSCRIBE``: on where the model is installed)."""
+    if transcribe is not None:
+        return transcribe
+    from apfd.config import settings
+
+    return settings().transcription_on
+
+
+def read_inbox(inbox: Path, max_wait_s: float, now: float | None = None,
+               transcribe: bool | None = None) -> InboxState:
+    """The inbox's complete pairs (with ``transcribe``, videos with sound and no MIDI too) and its
+    waiting files (no logging: :func:`scan_inbox` says them)."""
     inbox = Path(inbox)
+    transcribe = transcribing(transcribe)
     state = InboxState()
     if not inbox.is_dir():
         return state
@@ -98,6 +120,9 @@ def read_inbox(inbox: Path, max_wait_s: float, now: float | None = None) -> Inbo
             continue
         video = videos[0]
         midi = midi_for(video)
+        if midi is None and transcribe and (entry := to_transcribe(video, inbox)) is not None:
+            state.entries.append(entry)
+            continue
         if midi is None:
             wait(video, f"{video.stem}.mid")
             continue
@@ -117,11 +142,12 @@ def max_wait_s() -> float:
     return settings().inbox_max_wait_s
 
 
-def scan_inbox(inbox: Path, now: float | None = None) -> list[CatalogEntry]:
-    """Entries for every ``NAME.<video>`` with a ``NAME.mid`` beside it; every waiting file said (how long,
-    and how long it may), never skipped in silence; a name with two videos is taken by neither."""
+def scan_inbox(inbox: Path, now: float | None = None, transcribe: bool | None = None) -> list[CatalogEntry]:
+    """Entries for every ``NAME.<video>`` with a ``NAME.mid`` beside it (and, transcribing, every video
+    with sound); every waiting file said (how long, and how long it may), never skipped in silence; a
+    name with two videos is taken by neither."""
     limit = max_wait_s()
-    state = read_inbox(inbox, limit, now)
+    state = read_inbox(inbox, limit, now, transcribe)
     for w in state.waiting:
         what = "MIDI" if w.file.suffix.lower() in VIDEO_SUFFIXES else "video"
         log.warning("inbox: %s has no %s beside it: it waits for its %s (%s so far; after %s "
