@@ -161,3 +161,17 @@ def test_a_jumping_landmark_and_a_reversed_hand_are_not_trusted():
     reversed_right[1, 6:] = [13.0, 12.8, 12.6, 12.4]  # the right hand's long fingers bunched, reversed
     d = hand_disorder(reversed_right)
     assert (d[1, 5:] > 1.0).all() and (d[1, :5] == 0).all() and (d[0] == 0).all()
+
+
+def test_the_doubts_column_says_why_each_unsure_note_is_unsure():
+    from apfd.assignment.doubts import doubts_column
+
+    confidence = np.array([0.99, 0.6, 0.8, np.nan, 0.95, 0.7])
+    measured = np.array([True, True, True, False, True, True])
+    unsure = [{"note_index": 1, "confidence": 0.6, "reasons": ["close_call", "prior_disagrees"]}]
+    support = np.array([1.0, 1.0, 0.5, 1.0, 1.0, 1.0])  # note 2's window fits the clock worse
+    transcribed = np.array([1.0, 0.95, 1.0, 1.0, 1.0, 0.3])  # note 5: the transcription doubts it
+    assert doubts_column(confidence, measured, unsure, support, transcribed) == [
+        [], ["close_call", "prior_disagrees"], ["weak_alignment"], None, [], ["unsure_note"]]
+    # without a decode (paper mode), a pairing or a transcription: unsure notes with no reason known
+    assert doubts_column(confidence, measured, None, None, None) == [[], [], [], None, [], []]

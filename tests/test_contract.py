@@ -9,7 +9,8 @@ def make_notes(n=3, **overrides):
     d = {"video_id": ["v"] * n, "note_index": list(range(n)), "pitch": [60] * n, "onset_s": [0.5] * n,
          "offset_s": [1.0] * n, "video_time_s": [1.5] * n, "velocity": [80] * n, "hand": ["R"] * n,
          "finger": [1] * n, "pig_finger": [1] * n, "confidence": [1.0] * n, "probs": probs,
-         "n_frames": [3] * n, "status": ["ok"] * n, "transcription_confidence": [None] * n}
+         "n_frames": [3] * n, "status": ["ok"] * n, "transcription_confidence": [None] * n,
+         "doubts": [[]] * n}
     d.update(overrides)
     return pa.Table.from_pydict(d, schema=NOTES_SCHEMA)
 

@@ -136,7 +136,8 @@ def commit_inputs(generation: int):
             "onset_s": [0.5 * i for i in range(n)], "offset_s": [0.5 * i + 0.4 for i in range(n)],
             "video_time_s": [0.5 * i + 1 for i in range(n)], "velocity": [80] * n, "hand": [None] * n,
             "finger": [None] * n, "pig_finger": [None] * n, "confidence": [None] * n, "probs": [None] * n,
-            "n_frames": [0] * n, "status": ["no_hand"] * n, "transcription_confidence": [None] * n},
+            "n_frames": [0] * n, "status": ["no_hand"] * n, "transcription_confidence": [None] * n,
+             "doubts": [None] * n},
             schema=NOTES_SCHEMA))
     return rows, tables
 

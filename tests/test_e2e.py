@@ -26,6 +26,16 @@ def test_synthetic_sample_hand_and_finger_accuracy(sample_dir, tmp_path):
     corners = np.array(truth_meta["keyboard"]["corners"])
     width = np.linalg.norm(corners[1] - corners[0])
     assert np.abs(np.array(meta.keyboard.corners) - corners).max() <= 0.01 * width
+    # every unsure note says why in the table as in video.json; a sure one has no doubts
+    rows = read_notes(tmp_path / "notes.parquet").to_pylist()
+    listed = {u["note_index"]: u["reasons"] for u in meta.model_extra["assignment"]["unsure"]}
+    for r in rows:
+        if r["status"] != "ok":
+            assert r["doubts"] is None
+        elif r["confidence"] > 0.9:
+            assert r["doubts"] == []
+        else:
+            assert set(listed.get(r["note_index"], [])) <= set(r["doubts"])
 
 
 @pytest.mark.slow

@@ -23,7 +23,7 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from apfd.dataset.catalog import CatalogEntry, load_catalog
-from apfd.contract import FINGERS, NOTES_SCHEMA, STATUSES, read_notes, validate_notes, write_notes
+from apfd.contract import DOUBTS, FINGERS, NOTES_SCHEMA, STATUSES, read_notes, validate_notes, write_notes
 from apfd.errors import InputError
 from apfd.midi import read_midi
 
@@ -244,7 +244,8 @@ def contract_rows(draw, n: int) -> dict:
                      ("velocity", draw(st.integers(0, 127))), ("hand", hand), ("finger", finger),
                      ("pig_finger", pig), ("confidence", conf), ("probs", probs),
                      ("n_frames", draw(st.integers(0, 32767))), ("status", status),
-                     ("transcription_confidence", draw(st.one_of(st.none(), st.floats(0, 1))))):
+                     ("transcription_confidence", draw(st.one_of(st.none(), st.floats(0, 1)))),
+                     ("doubts", draw(st.one_of(st.none(), st.lists(st.sampled_from(DOUBTS), unique=True))))):
             cols[k].append(v)
     order = draw(st.permutations(range(n)))
     return {k: [v[j] for j in order] for k, v in cols.items()}

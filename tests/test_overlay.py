@@ -52,6 +52,7 @@ def notes_table(video_id: str = "tiny", offset: float = -0.25) -> pa.Table:
         rows["n_frames"].append(6)
         rows["status"].append(status)
         rows["transcription_confidence"].append(None)
+        rows["doubts"].append(None)
     return pa.Table.from_pydict(rows, schema=NOTES_SCHEMA)
 
 

@@ -284,9 +284,10 @@ def test_a_dataset_written_before_the_new_columns_gains_them(tmp_path):
                          "finger": pa.array([None] * n, pa.int8()), "pig_finger": pa.array([None] * n, pa.int8()),
                          "confidence": pa.array([None] * n, pa.float32()), "probs": [None] * n,
                          "n_frames": pa.array([0] * n, pa.int16()), "status": ["no_hand"] * n,
-                         "transcription_confidence": pa.array([tc] * n, pa.float32())}, schema=NOTES_SCHEMA)
+                         "transcription_confidence": pa.array([tc] * n, pa.float32()),
+                         "doubts": pa.nulls(n, NOTES_SCHEMA.field("doubts").type)}, schema=NOTES_SCHEMA)
 
-    old_notes = ds.to_delta_notes(notes("old", 2)).drop_columns(["transcription_confidence"])
+    old_notes = ds.to_delta_notes(notes("old", 2)).drop_columns(["transcription_confidence", "doubts"])
     old_row = {name: None for name in VIDEOS_SCHEMA.names if name != "midi_source"}
     old_row.update(video_id="old", status="ok", extract_key="k0", n_notes=2)
     write_deltalake(str(ds.notes_path(tmp_path)), old_notes, mode="append")
@@ -300,6 +301,7 @@ def test_a_dataset_written_before_the_new_columns_gains_them(tmp_path):
     v = pl.read_delta(str(ds.videos_path(tmp_path))).sort("video_id")
     assert n.filter(pl.col("video_id") == "old")["transcription_confidence"].null_count() == 2
     assert n.filter(pl.col("video_id") == "new")["transcription_confidence"].to_list() == [0.75] * 3
+    assert n.filter(pl.col("video_id") == "old")["doubts"].null_count() == 2
     assert v["midi_source"].to_list() == ["transcribed", None]  # new, old
 
 

@@ -29,6 +29,10 @@ N_FINGERS = len(FINGERS)
 STATUSES = ("ok", "no_hand", "outside_keyboard", "outside_video", "human", "unaligned")
 #: the statuses whose rows carry a distribution
 MEASURED = ("ok", "unaligned", "human")
+#: why a measured note's confidence is at most 0.9 (``apfd.assignment.doubts``): the picture's two
+#: best fingers close, the thumb drawn past the index, the musical prior for another finger, the
+#: press frames disagreeing, a window the clock line fits worse, a note the transcription doubts
+DOUBTS = ("close_call", "thumb_index_swap", "prior_disagrees", "frames_disagree", "weak_alignment", "unsure_note")
 
 NOTES_SCHEMA = pa.schema(
     [
@@ -49,10 +53,13 @@ NOTES_SCHEMA = pa.schema(
         #: how sure the transcription is that the note was played (its onset posterior, [0, 1]);
         #: null for notes of a recorded MIDI (no transcription: the instrument recorded them)
         pa.field("transcription_confidence", pa.float32()),
+        #: a measured note with confidence <= 0.9: why (of ``DOUBTS``); [] for a sure one; null for a
+        #: note without a distribution, a human's, or one written before the column
+        pa.field("doubts", pa.list_(pa.string())),
     ]
 )
 #: columns a notes table written before they existed may lack (read as null)
-ADDED_NOTE_COLUMNS = ("transcription_confidence",)
+ADDED_NOTE_COLUMNS = ("transcription_confidence", "doubts")
 #: where a video's notes came from: its recorded MIDI, or a transcription of its sound
 MIDI_SOURCES = ("recorded", "transcribed")
 
@@ -186,6 +193,9 @@ def validate_notes(table: pa.Table) -> pa.Table:
     tc = [c for c in d["transcription_confidence"] if c is not None]
     if tc and not all(0.0 <= c <= 1.0 for c in tc):  # NaN fails too
         raise ValueError("transcription_confidence must be in [0, 1] or null")
+    unknown = {r for reasons in d["doubts"] if reasons for r in reasons} - set(DOUBTS)
+    if unknown:
+        raise ValueError(f"doubts holds unknown reasons {sorted(unknown)}")
     idx = np.asarray(d["note_index"])
     if not np.array_equal(np.sort(idx), np.arange(len(idx))):
         raise ValueError("note_index must be 0..n-1")

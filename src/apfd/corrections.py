@@ -133,7 +133,7 @@ def apply_corrections(notes: pa.Table, corrections: list[Correction]) -> pa.Tabl
         probs = [0.0] * N_FINGERS
         probs[(0 if c.hand == "L" else 5) + c.finger - 1] = 1.0
         r.update(hand=c.hand, finger=c.finger, pig_finger=c.finger if c.hand == "R" else -c.finger,
-                 probs=probs, confidence=1.0, status="human")
+                 probs=probs, confidence=1.0, status="human", doubts=None)
     return validate_notes(pa.Table.from_pylist(rows, schema=notes.schema))
 
 

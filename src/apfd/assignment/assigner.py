@@ -468,6 +468,7 @@ def notes_table(video_id: str, notes: Notes, offset: float | np.ndarray, probs: 
             "n_frames": n_frames.astype(np.int16),
             "status": status.astype(str).tolist(),
             "transcription_confidence": pa.nulls(n, pa.float32()),  # recorded MIDI (set for transcribed notes)
+            "doubts": pa.nulls(n, NOTES_SCHEMA.field("doubts").type),  # set by the pipeline's last stage
         },
         schema=NOTES_SCHEMA,
     )

@@ -1,5 +1,5 @@
 """Why a note is unsure (issue 29): the reasons recorded for every measured note whose confidence
-is at most ``UNSURE``, in video.json's ``assignment.unsure``.
+is at most ``UNSURE``, in video.json's ``assignment.unsure`` and in the notes' ``doubts`` column.
 
 A user filters the dataset by ``confidence``; these say what made a note's answer doubtful, so a
 reviewer knows where to look:
@@ -11,15 +11,25 @@ reviewer knows where to look:
 - ``prior_disagrees``: the musical prior alone (the fingering model's chain over the hand's
   notes) would play the note with another finger;
 - ``frames_disagree``: the press frames, each on its own, point at different fingers.
+
+The ``doubts`` column adds what lowered a confidence after the picture's answer:
+
+- ``weak_alignment``: the note's window fits the clock line worse than its neighbours (the pairing
+  test's support, below ``SUPPORTED``, capped its confidence);
+- ``unsure_note``: a transcribed note the transcription itself is unsure was played
+  (``transcription_confidence`` below ``UNSURE``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from apfd.contract import DOUBTS
+
 UNSURE = 0.9
 CLOSE = 0.25
-REASONS = ("close_call", "thumb_index_swap", "prior_disagrees", "frames_disagree")
+SUPPORTED = 0.99
+REASONS = DOUBTS[:4]  # the picture's and the prior's (video.json's ``assignment.unsure``)
 
 
 def unsure_notes(evidence: np.ndarray, probs: np.ndarray, ok: np.ndarray, ll: np.ndarray, valid: np.ndarray,
@@ -47,4 +57,27 @@ def unsure_notes(evidence: np.ndarray, probs: np.ndarray, ok: np.ndarray, ll: np
             "frames_disagree": bool(len(set(frame_best[i][seen[i]].tolist())) > 1),
         }
         out.append({"note_index": int(i), "confidence": round(conf, 3), "reasons": [r for r in REASONS if why[r]]})
+    return out
+
+
+def doubts_column(confidence: np.ndarray, measured: np.ndarray, unsure: list[dict] | None,
+                  support: np.ndarray | None, transcription: np.ndarray | None) -> list[list[str] | None]:
+    """Each note's ``doubts``: for a measured note whose final ``confidence`` is at most ``UNSURE``,
+    the reasons (of :data:`DOUBTS`; empty where none is known), [] for a sure one, None for a note
+    without a distribution. ``unsure``: the decode's list (None: no decode, e.g. paper mode)."""
+    picture = {u["note_index"]: u["reasons"] for u in unsure or []}
+    out: list[list[str] | None] = []
+    for i, (c, m) in enumerate(zip(confidence, measured)):
+        if not m:
+            out.append(None)
+            continue
+        if not c <= UNSURE:
+            out.append([])
+            continue
+        why = set(picture.get(i, []))
+        if support is not None and support[i] < SUPPORTED:
+            why.add("weak_alignment")
+        if transcription is not None and transcription[i] < UNSURE:
+            why.add("unsure_note")
+        out.append([r for r in DOUBTS if r in why])
     return out

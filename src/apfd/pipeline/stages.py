@@ -21,7 +21,8 @@ import pyarrow as pa
 from apfd import align as alignment
 from apfd import pairing
 from apfd.assignment.assigner import AssignParams, FingerAssigner, notes_table, piece_confidence
-from apfd.contract import validate_notes
+from apfd.assignment.doubts import doubts_column
+from apfd.contract import MEASURED, validate_notes
 from apfd.errors import InputError, UnpairedMidiError
 from apfd.hands.params import TrackerParams
 from apfd.keyboard.geometry import KeyboardGeometry
@@ -292,8 +293,12 @@ def assign_fingers(video_id: str, notes: Notes, assigner: FingerAssigner,
     table = notes_table(video_id, notes, offsets, probs, n_frames, status)
     if transcription is not None:
         table = with_transcription_confidence(table, transcription.confidence)
-    table = validate_notes(table)
     conf = np.array([np.nan if c is None else c for c in table.column("confidence").to_pylist()], dtype=np.float64)
+    doubts = doubts_column(conf, np.isin(status, MEASURED), assigner.unsure,
+                           pairing.support if pairing is not None else None,
+                           transcription.confidence if transcription is not None else None)
+    column = pa.array(doubts, table.schema.field("doubts").type)
+    table = validate_notes(table.set_column(table.schema.get_field_index("doubts"), "doubts", column))
     pc, mlc = piece_confidence(conf)
     calibration = assigner.calibration.to_json() if assigner.calibration is not None else None
     return Assignment(table, pc, mlc, calibration, assigner.unsure)

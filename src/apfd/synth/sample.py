@@ -99,6 +99,7 @@ def truth_table(notes: list[Note], offset: float, video_id: str) -> pa.Table:
         "n_frames": [1] * k,
         "status": ["ok"] * k,
         "transcription_confidence": [None] * k,
+        "doubts": [[] for _ in range(k)],  # the truth is sure
     }, schema=NOTES_SCHEMA)
 
 
