@@ -94,3 +94,25 @@ def evaluate(pig: Path = typer.Option(..., "--pig", help="PIG root or FingeringF
     typer.echo(f"{res['pieces']} pieces, {res['files']} files, {res['notes']} notes")
     for m, v in res["overall"].items():
         typer.echo(f"{m}: {v:.2f}")
+
+
+@app.command(epilog=_examples("apfd fingering pedagogy", "apfd fingering pedagogy --failures 20",
+                              "apfd fingering pedagogy --model my-model --json"))
+def pedagogy(model: Path | None = typer.Option(None, "--model", help="model directory (default: shipped)"),
+             failures: int = typer.Option(0, "--failures", help="also list this many failed passages"),
+             as_json: bool = typer.Option(False, "--json", help="print the full result as JSON")) -> None:
+    """Notes and passages fingered as the scale books print them (scales, arpeggios, triads, ...)."""
+    from apfd.fingering.model import default_model, load_dir
+    from apfd.fingering.pedagogy import evaluate_suite
+
+    res = evaluate_suite((load_dir(model) if model else default_model()).predict)
+    if as_json:
+        typer.echo(json.dumps(res, indent=2))
+        return
+    o = res["overall"]
+    typer.echo(f"{o['n_passages']} passages, {o['n_notes']} notes: {o['notes']:.1f} % of notes, "
+               f"{o['passages']:.1f} % of passages right")
+    for name, r in res["families"].items():
+        typer.echo(f"  {name:16s} {r['notes']:5.1f} % notes  {r['passages']:5.1f} % passages  ({r['n_passages']})")
+    for f in res["failures"][:failures]:
+        typer.echo(f"{f['name']}: predicted {' '.join(map(str, f['predicted']))}")
