@@ -11,7 +11,7 @@ export PREFECT_LOCAL_STORAGE_PATH ?= $(CURDIR)/.apfd-cache/results
 export PREFECT_RESULTS_PERSIST_BY_DEFAULT := true
 
 .PHONY: run test lint install models models-check eval-synthetic bench bench-refresh bench-mediapipe-env fuzz server worker deploy clean \
-        fingering-model fingering-check fingering-table
+        fingering-model fingering-check fingering-table hands-model hands-check
 
 $(STAMP): pyproject.toml requirements.lock
 	$(PYTHON) -m venv $(VENV)
@@ -93,3 +93,12 @@ fingering-check: $(STAMP)
 
 fingering-table: $(STAMP)
 	OMP_NUM_THREADS=2 $(BIN)/python scripts/fingering_table.py
+
+# The hand separator for one-track MIDI / one-staff scores (models/fingering/hands.npz + hands.json),
+# trained on PIG 031-150's hands; the check retrains and compares byte for byte.
+hands-model: $(STAMP)
+	OMP_NUM_THREADS=2 $(BIN)/apfd fingering train-hands --out models/fingering
+
+hands-check: $(STAMP)
+	OMP_NUM_THREADS=2 $(BIN)/apfd fingering train-hands --out .apfd-cache/hands-check
+	cmp .apfd-cache/hands-check/hands.npz models/fingering/hands.npz

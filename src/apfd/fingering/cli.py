@@ -24,7 +24,9 @@ app = typer.Typer(help="Fingering prediction from notes alone (PIG, MIDI, MusicX
 def predict(score: Path = typer.Argument(..., help="PIG .txt, MIDI or MusicXML"),
             out: Path = typer.Option(..., "--out", help="PIG text with a finger on every line"),
             musicxml: Path | None = typer.Option(None, "--musicxml", help="also write the fingered score"),
-            model: Path | None = typer.Option(None, "--model", help="model directory (default: shipped)")) -> None:
+            model: Path | None = typer.Option(None, "--model", help="model directory (default: shipped)"),
+            hands: str = typer.Option("model", "--hands", help="one-track MIDI / one-staff score: 'model' "
+                                                               "(the learned hand separator) or 'split-at-C4'")) -> None:
     """Finger every note; the PIG output keeps the input's notes, order and columns."""
     from apfd import stop
     from apfd.contract import atomic_write_bytes
@@ -32,7 +34,11 @@ def predict(score: Path = typer.Argument(..., help="PIG .txt, MIDI or MusicXML")
     from apfd.fingering.pig import format_pig
     from apfd.fingering.scores import load_score, write_musicxml
 
-    loaded = load_score(score)
+    from apfd.fingering.hands import MODES
+
+    if hands not in MODES:
+        raise InputError(f"--hands {hands!r}: one of {', '.join(MODES)}")
+    loaded = load_score(score, hands)
     if len(loaded.notes) == 0:
         raise InputError(f"{score.name}: no notes")
     fingers = (load_dir(model) if model else default_model()).predict(loaded.notes)
@@ -116,3 +122,23 @@ def pedagogy(model: Path | None = typer.Option(None, "--model", help="model dire
         typer.echo(f"  {name:16s} {r['notes']:5.1f} % notes  {r['passages']:5.1f} % passages  ({r['n_passages']})")
     for f in res["failures"][:failures]:
         typer.echo(f"{f['name']}: predicted {' '.join(map(str, f['predicted']))}")
+
+
+@app.command("train-hands", epilog=_examples("apfd fingering train-hands --out models/fingering"))
+def train_hands(pig: Path | None = typer.Option(None, "--pig", help="PIG root (default: ../shared/data/pig)"),
+                out: Path = typer.Option(..., "--out", help="model directory to write hands.npz + hands.json "
+                                                            "into (`make hands-model` rewrites models/fingering)")) -> None:
+    """Train the hand separator (one-track MIDI, one-staff scores) on PIG 031-150's annotated hands."""
+    from apfd.fingering.data import pig_dir, train_files
+    from apfd.fingering.hands import train_pig_hands
+
+    root = Path(pig) if pig else pig_dir()
+    if not train_files(root):
+        raise InputError(f"{root}: no PIG training files (pieces 031-150, NNN-K_fingering.txt)")
+    out.mkdir(parents=True, exist_ok=True)
+    info = train_pig_hands(root, out, log=typer.echo)
+    if "metrics" in info:
+        m = info["metrics"]
+        typer.echo(f"PIG 001-030 ({m['files']} files, {m['notes']} notes): {m['model']:.2f} % of notes in the "
+                   f"annotated hand (split at C4: {m['split-at-C4']:.2f} %)")
+    typer.echo(f"{out / info['file']}: sha256 {info['sha256']}")

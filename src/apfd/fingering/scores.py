@@ -1,8 +1,8 @@
 """Scores other than PIG: MIDI (pretty_midi) and MusicXML (music21) in, fingered MusicXML out.
 
 Hands come from the MIDI's tracks (the higher track is the right hand) or the score's
-staves (the first is the right hand).  A single track or staff holding both hands is
-split at middle C (a simple split; PIG's own files always carry the hand).
+staves (the first is the right hand).  A single track or staff holding both hands is split
+by the learned hand separator (``hands.py``), or at middle C on request (``hands="split-at-C4"``).
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ def split_hands(pitch: np.ndarray) -> np.ndarray:
     return np.where(np.asarray(pitch) >= SPLIT_PITCH, 0, 1)
 
 
-def read_midi(path: Path) -> Score:
+def read_midi(path: Path, hands: str = "model") -> Score:
     """Hands from the tracks (the highest-sounding track is the right hand, the lowest the left, one
     between them the nearer one's), or a split at middle C when one track holds both; read and
     checked by ``apfd.midi.read_tracks``."""
@@ -53,12 +53,16 @@ def read_midi(path: Path) -> Score:
             h = 0 if m == hi or (m != lo and hi - m <= m - lo) else 1
             rows += [(n.start, n.end, n.pitch, h) for n in t]
     else:
-        rows = [(n.start, n.end, n.pitch, int(n.pitch < SPLIT_PITCH)) for n in tracks[0]]
+        from apfd.fingering.hands import assign_hands
+
+        one = tracks[0]
+        h = assign_hands(np.array([n.pitch for n in one]), np.array([n.start for n in one]), hands)
+        rows = [(n.start, n.end, n.pitch, int(k)) for n, k in zip(one, h)]
     rows.sort(key=lambda r: (r[0], r[2]))
     return Score(_notes(*zip(*rows)))
 
 
-def read_musicxml(path: Path) -> Score:
+def read_musicxml(path: Path, hands: str = "model") -> Score:
     import music21
 
     from apfd.fingering.limits import check_musicxml, musicxml_bytes
@@ -84,24 +88,29 @@ def read_musicxml(path: Path) -> Score:
             end = start + max(float(el.quarterLength), 0.125) * SECONDS_PER_QUARTER
             pitches = [p.midi for p in el.pitches]
             for k, pitch in enumerate(pitches):
-                hand = h if len(parts) >= 2 else int(pitch < SPLIT_PITCH)
-                rows.append((start, end, pitch, hand, el, k))
+                rows.append((start, end, pitch, h, el, k))
     if not rows:
         raise InputError(f"{path.name}: score without notes")
+    if len(parts) < 2:  # one staff holds both hands
+        from apfd.fingering.hands import assign_hands
+
+        split = assign_hands(np.array([r[2] for r in rows]), np.array([r[0] for r in rows]), hands)
+        rows = [(r[0], r[1], r[2], int(k), r[4], r[5]) for r, k in zip(rows, split)]
     rows.sort(key=lambda r: (r[0], r[2]))
     return Score(_notes(*zip(*[r[:4] for r in rows])), score, [(r[4], r[5]) for r in rows])
 
 
-def load_score(path: str | Path) -> Score:
-    """PIG (.txt), MIDI (.mid/.midi) or MusicXML (.xml/.musicxml/.mxl), by extension."""
+def load_score(path: str | Path, hands: str = "model") -> Score:
+    """PIG (.txt), MIDI (.mid/.midi) or MusicXML (.xml/.musicxml/.mxl), by extension; ``hands``
+    splits a one-track MIDI or one-staff score (``hands.MODES``)."""
     p = Path(path)
     if not p.is_file():
         raise InputError(f"no such score file: {p}")
     suffix = p.suffix.lower()
     if suffix in (".mid", ".midi"):
-        return read_midi(p)
+        return read_midi(p, hands)
     if suffix in (".xml", ".musicxml", ".mxl"):
-        return read_musicxml(p)
+        return read_musicxml(p, hands)
     if suffix not in (".txt", ".pig", ""):
         raise InputError(f"{p.name}: not a score: give PIG (.txt), MIDI (.mid, .midi) or MusicXML (.xml, .musicxml, .mxl)")
     return Score(read_pig(p))
