@@ -180,18 +180,23 @@ def test_musicxml_round_trip(tiny_model, synth_root, tmp_path):
     res = runner.invoke(app, ["predict", str(src), "--out", str(out), "--musicxml", str(xml), "--model", str(tiny_model)])
     assert res.exit_code == 0, res.output
     pred = read_pig(out)
+    # the score's tempo is estimated from the notes: compare by each hand's n-th onset
     expected = {}
-    for i in range(len(pred)):
-        key = (int(pred.hand[i]), round(pred.onset[i] / 0.5 * 4) / 4, int(pred.pitch[i]))
-        expected[key] = abs(int(pred.fingers[i]))
+    for h in (0, 1):
+        starts = sorted(set(pred.onset[pred.hand == h].tolist()))
+        for i in np.flatnonzero(pred.hand == h):
+            expected[(h, starts.index(pred.onset[i]), int(pred.pitch[i]))] = abs(int(pred.fingers[i]))
     parsed = music21.converter.parse(str(xml))
     got = {}
     for hand, part in enumerate(parsed.parts):
-        for el in part.recurse().notes:
+        els = [el for el in part.recurse().notes if el.tie is None or el.tie.type == "start"]
+        starts = sorted({float(el.getOffsetInHierarchy(part)) for el in els})
+        for el in els:
             fingers = [a.fingerNumber for a in el.articulations if isinstance(a, music21.articulations.Fingering)]
             for pitch, f in zip(el.pitches, fingers):
-                got[(hand, float(el.getOffsetInHierarchy(part)), pitch.midi)] = int(f)
+                got[(hand, starts.index(float(el.getOffsetInHierarchy(part))), pitch.midi)] = int(f)
     assert got == expected
+    assert parsed.metadata.bestTitle == "031-1 fingering"
     # MusicXML in: the fingered score reads back with the PIG output's fingers on its notes
     out2, xml2 = tmp_path / "again.txt", tmp_path / "again.musicxml"
     res = runner.invoke(app, ["predict", str(xml), "--out", str(out2), "--musicxml", str(xml2), "--model", str(tiny_model)])

@@ -24,6 +24,9 @@ app = typer.Typer(help="Fingering prediction from notes alone (PIG, MIDI, MusicX
 def predict(score: Path = typer.Argument(..., help="PIG .txt, MIDI or MusicXML"),
             out: Path = typer.Option(..., "--out", help="PIG text with a finger on every line"),
             musicxml: Path | None = typer.Option(None, "--musicxml", help="also write the fingered score"),
+            svg: Path | None = typer.Option(None, "--svg", help="also engrave the fingered score (verovio) into "
+                                                               "this SVG; more pages: NAME-2.svg, ..."),
+            title: str | None = typer.Option(None, "--title", help="the score's title (default: the file's name)"),
             model: Path | None = typer.Option(None, "--model", help="model directory (default: shipped)"),
             hands: str = typer.Option("model", "--hands", help="one-track MIDI / one-staff score: 'model' "
                                                                "(the learned hand separator) or 'split-at-C4'")) -> None:
@@ -45,18 +48,27 @@ def predict(score: Path = typer.Argument(..., help="PIG .txt, MIDI or MusicXML")
     text = format_pig(loaded.notes, fingers).encode()
     # both outputs or neither: the score is written under a temporary name and renamed into place,
     # then the PIG text is written whole; a failure or a signal (raised here) removes what was begun
+    name = title or score.stem.replace("_", " ")
     staged = placed = None
+    pages: list[Path] = []
     with stop.on_signals():
         try:
-            if musicxml is not None:
-                staged = musicxml.with_name(f".{musicxml.name}.{os.getpid()}.tmp{musicxml.suffix}")
-                write_musicxml(loaded, fingers, staged)
-                os.replace(staged, musicxml)
-                staged, placed = None, musicxml
+            if musicxml is not None or svg is not None:
+                target = musicxml if musicxml is not None else svg.with_suffix(".musicxml")
+                staged = target.with_name(f".{target.name}.{os.getpid()}.tmp.musicxml")
+                write_musicxml(loaded, fingers, staged, name)
+                if svg is not None:
+                    from apfd.outputs.exports.musicxml import render_score
+
+                    pages = render_score(staged, svg)
+                if musicxml is not None:
+                    os.replace(staged, musicxml)
+                    staged, placed = None, musicxml
             atomic_write_bytes(out, text)
             placed = None
+            pages = []
         finally:
-            for path in (staged, placed):
+            for path in (staged, placed, *pages):
                 if path is not None:
                     path.unlink(missing_ok=True)
     typer.echo(f"{out}: {len(fingers)} notes fingered")

@@ -39,14 +39,24 @@ MANIFEST = "manifest.json"
 @dataclass
 class FingeringModel:
     members: list[tuple[str, dict[str, np.ndarray]]]  # (kind, params)
+    #: weight of the hand's rules (ergonomics.py) against the learned scores; 0 = the network alone
+    ergonomics: float = 0.0
 
     def hand_scores(self, seq: HandSeq) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Members' log-scores averaged (weighted by member count when kinds are mixed)."""
+        """Members' log-scores averaged (weighted by member count when kinds are mixed), less the
+        weighted violations of the hand's rules."""
         kinds = sorted({k for k, _ in self.members})
         parts = [(scores(k, [p for kk, p in self.members if kk == k], seq),
                   sum(kk == k for kk, _ in self.members)) for k in kinds]
         total = len(self.members)
-        return tuple(sum(part[i] * w for part, w in parts) / total for i in range(3))  # type: ignore[return-value]
+        emit, trans, init = (sum(part[i] * w for part, w in parts) / total for i in range(3))
+        if self.ergonomics > 0:
+            from apfd.fingering.ergonomics import penalties
+
+            pen_emit, pen_trans = penalties(seq)
+            emit = emit - self.ergonomics * pen_emit
+            trans = trans - self.ergonomics * pen_trans
+        return emit, trans, init  # type: ignore[return-value]
 
     def _run(self, notes_pitch, onset, offset, hand, decode):
         n = len(notes_pitch)
@@ -133,7 +143,9 @@ def load_dir(directory: Path) -> FingeringModel:
         manifest = json.loads((directory / MANIFEST).read_text())
     except (OSError, ValueError):
         raise ModelError(f"fingering manifest missing or unreadable in {directory}") from None
-    return load(directory / manifest["file"], manifest["sha256"])
+    model = load(directory / manifest["file"], manifest["sha256"])
+    model.ergonomics = float(manifest.get("decode", {}).get("ergonomics", 0.0))
+    return model
 
 
 @lru_cache(maxsize=4)

@@ -358,3 +358,59 @@ def evaluate_suite(predict, passages: list[Passage] | None = None) -> dict:
         return {"notes": 100.0 * r[0] / r[1], "passages": 100.0 * r[2] / r[3], "n_notes": r[1], "n_passages": r[3]}
 
     return {"overall": rates(total), "families": {k: rates(v) for k, v in fam.items()}, "failures": failures}
+
+
+# -- rule-generated training material ----------------------------------------------------------------------
+
+def training_passages() -> list[Passage]:
+    """The same rules on other passages than the suite's: scales and arpeggios over 1 and 3 octaves,
+    chromatic scales from the other starts, triads, figures and positions an octave further out and
+    at other tempi, octaves in the other keys. For mixing into training (kept small against PIG);
+    the suite's own passages are never among them."""
+    out: list[Passage] = []
+    for minor in (False, True):
+        for pc in range(12):
+            for hand in (0, 1):
+                for octaves in (1, 3):
+                    out.append(scale_passage((60 if hand == 0 else 48) + pc - (12 if octaves == 3 else 0),
+                                             minor, hand, octaves, step=0.1 if octaves == 3 else 0.16))
+    out += [chromatic_passage((60 if hand == 0 else 48) + pc, hand, octaves=1, step=0.1)
+            for pc in (1, 3, 6, 8, 10, 11) for hand in (0, 1)]
+    for pc, minor in [(pc, m) for m in (False, True) for pc in (0, 2, 4, 5, 7, 9)]:
+        white = all(not is_black(p) for p in _triad(pc, minor, 0))
+        for inversion in (0, 1, 2) if white else (0,):
+            for hand in (0, 1):
+                for octaves in (1, 3):
+                    base = (60 if hand == 0 else 48) + pc - (12 if octaves == 3 and hand == 1 else 0)
+                    out.append(arpeggio_passage(base, minor, inversion, hand, octaves, step=0.12))
+    for minor in (False, True):
+        for pc in range(12):
+            for hand in (0, 1):
+                for broken in (False, True):
+                    out.append(triad_passage((72 if hand == 0 else 36) + pc, minor, hand, broken, step=0.4))
+    for pc in range(12):
+        out += [alberti_passage(36 + pc, 1, step=0.15), alberti_passage(72 + pc, 0, step=0.15),
+                broken_bass_passage(48 + pc, step=0.3), melody_repeats_passage(72 + pc, 0, step=0.4),
+                melody_repeats_passage(36 + pc, 1, step=0.4)]
+    out += [fast_repeats_passage(p, h, step=0.08) for p, h in ((62, 0), (65, 0), (72, 0), (64, 1), (59, 1), (48, 1))]
+    out += [octaves_passage(pc + (60 if hand == 0 else 36), hand, step=0.25) for pc in (11, 6, 1, 8)
+            for hand in (0, 1)]
+    for minor in (False, True):
+        for pc in range(12):
+            for hand in (0, 1):
+                for pattern in _FIVE:
+                    out.append(five_finger_passage((72 if hand == 0 else 36) + pc, minor, hand, pattern, step=0.2))
+    return out
+
+
+def labelled_passages(passages: list[Passage]) -> list[tuple]:
+    """(HandSeq, labels 0..4) per passage, labelled with its first reading (the lowest finger a
+    note's set allows)."""
+    from apfd.fingering.features import hand_sequence
+
+    out = []
+    for p in passages:
+        y = np.array([min(s) - 1 for s in p.readings[0]], dtype=np.int32)
+        seq = hand_sequence(np.asarray(p.pitch), np.asarray(p.onset), np.asarray(p.offset), p.hand == 1)
+        out.append((seq, y[seq.index]))
+    return out

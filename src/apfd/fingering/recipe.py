@@ -18,6 +18,9 @@ KIND = "crf"
 HYPER: dict = {"steps": 1500, "crop": 128, "batch": 16, "dropout": 0.3, "aux": 0.3, "smoothing": 0.1}
 SEEDS = (0, 1, 2, 3, 4)
 PRETRAIN_STEPS = 500
+#: weight of the hand's rules in the decode (ergonomics.py), chosen on 126-150 with a model fit on
+#: 031-125 (validation M_gen 75.4 / 75.9 / 76.3 / 75.6 / 75.5 at 0 / 1 / 3 / 5 / 8); kept in the manifest
+ERGONOMICS = 3.0
 
 
 def train_shipped(pig: Path | None, out: Path, dataset: Path | None = None, version: str | None = None,
@@ -42,12 +45,18 @@ def train_shipped(pig: Path | None, out: Path, dataset: Path | None = None, vers
     if pretrain is not None:
         from apfd.fingering.pretrain import dataset_match_rate
 
-        ds_info["match_rate_on_extracted_notes"] = dataset_match_rate(FingeringModel(members), df)
+        ds_info["match_rate_on_extracted_notes"] = dataset_match_rate(FingeringModel(members, ergonomics=ERGONOMICS), df)
     info["dataset"] = ds_info
     info["pig_version"] = "PIG v1.2"
+    info["decode"] = {"ergonomics": ERGONOMICS}
+    model = FingeringModel(members, ergonomics=ERGONOMICS)
+    from apfd.fingering.pedagogy import evaluate_suite
+
+    ped = evaluate_suite(model.predict)
+    info["pedagogy"] = {"overall": ped["overall"], "families": ped["families"]}
     tests = heldout_files(root)
     if tests:
-        res = evaluate(FingeringModel(members), tests, root)
+        res = evaluate(model, tests, root)
         info["metrics"] = {"test_pieces": "001-030", "notes": res["notes"], "files": res["files"],
                            "overall": res["overall"], "right": res["right"], "left": res["left"]}
     return write(Path(out), members, info)

@@ -122,8 +122,10 @@ def _fingering(f: int):
     return music21.articulations.Fingering(abs(int(f)))
 
 
-def write_musicxml(score: Score, fingers: list[int], out: Path) -> None:
-    """Fingered MusicXML: annotate the input's own score, or engrave the notes on two staves."""
+def write_musicxml(score: Score, fingers: list[int], out: Path, title: str | None = None) -> None:
+    """Fingered MusicXML: annotate the input's own score, or engrave the notes as a printed edition
+    (``apfd.outputs.exports.musicxml.build_score``: tempo and key from the notes, pitches spelled
+    in the key, full 4/4 bars, the title given or "Fingering")."""
     if score.m21 is not None:
         import music21
 
@@ -135,41 +137,25 @@ def write_musicxml(score: Score, fingers: list[int], out: Path) -> None:
             el.articulations = [a for a in el.articulations if not isinstance(a, music21.articulations.Fingering)]
             for k in sorted(per_note):  # chords: the k-th fingering belongs to the k-th note
                 el.articulations.append(_fingering(per_note[k]))
-    else:
-        m21 = _engrave(score.notes, fingers)
-    m21.write("musicxml", fp=str(out))
+        if title:
+            if m21.metadata is None:
+                m21.metadata = music21.metadata.Metadata()
+            m21.metadata.title = title
+        m21.write("musicxml", fp=str(out))
+        return
+    from music21.musicxml.m21ToXml import GeneralObjectExporter
+
+    from apfd.contract import atomic_write_bytes
+    from apfd.outputs.exports.musicxml import build_score
+
+    atomic_write_bytes(Path(out), GeneralObjectExporter(build_score(notes_table(score.notes, fingers), None, title)).parse())
 
 
-def engraved_events(notes: Notes, fingers: list[int], hand: int) -> list[tuple[float, float, list[int], list[int]]]:
-    """One hand as (offset, quarterLength, pitches ascending, fingers) on a 16th grid, no overlaps."""
-    q = np.round(notes.onset / SECONDS_PER_QUARTER * 4) / 4
-    groups: dict[float, list[tuple[int, int]]] = {}
-    for i in np.flatnonzero(notes.hand == hand):
-        groups.setdefault(float(q[i]), []).append((int(notes.pitch[i]), int(fingers[i])))
-    starts = sorted(groups)
-    events = []
-    for j, s in enumerate(starts):
-        nxt = starts[j + 1] if j + 1 < len(starts) else s + 1.0
-        chord = sorted(set(groups[s]))
-        pitches = sorted({p for p, _ in chord})
-        fs = [next(f for p2, f in chord if p2 == p) for p in pitches]
-        events.append((s, min(nxt - s, 4.0), pitches, fs))
-    return events
+def notes_table(notes: Notes, fingers: list[int]):
+    """The notes as the table ``build_score`` engraves (hand 'R'/'L', finger 1..5)."""
+    import pyarrow as pa
 
-
-def _engrave(notes: Notes, fingers: list[int]):
-    import music21
-
-    score = music21.stream.Score()
-    for hand, cl in ((0, music21.clef.TrebleClef()), (1, music21.clef.BassClef())):
-        part = music21.stream.PartStaff()
-        part.insert(0, cl)
-        part.insert(0, music21.meter.TimeSignature("4/4"))
-        for start, ql, pitches, fs in engraved_events(notes, fingers, hand):
-            el = music21.note.Note(pitches[0]) if len(pitches) == 1 else music21.chord.Chord(pitches)
-            el.quarterLength = ql
-            for f in fs:
-                el.articulations.append(_fingering(f))
-            part.insert(start, el)
-        score.insert(0, part)
-    return score.makeNotation()
+    return pa.table({"onset_s": pa.array(notes.onset, pa.float64()), "offset_s": pa.array(notes.offset, pa.float64()),
+                     "pitch": pa.array(notes.pitch.astype(int), pa.int32()),
+                     "hand": pa.array(["L" if h == 1 else "R" for h in notes.hand]),
+                     "finger": pa.array([abs(int(f)) for f in fingers], pa.int32())})

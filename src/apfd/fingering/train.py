@@ -100,10 +100,14 @@ def write(out_dir: Path, members: list[tuple[str, dict]], info: dict) -> dict:
 
 def train_model(files: list[Path], kind: str = "crf", hyper: dict | None = None, seeds: tuple[int, ...] = (0,),
                 pretrain: list[tuple[HandSeq, np.ndarray]] | None = None, pretrain_steps: int = 0,
+                mix: list[tuple[HandSeq, np.ndarray]] | None = None,
                 log=print) -> tuple[list[tuple[str, dict]], dict]:
-    """Train ``kind`` (an ensemble over ``seeds``); returns members and manifest info."""
+    """Train ``kind`` (an ensemble over ``seeds``); returns members and manifest info. ``mix``: more
+    labelled sequences trained on with PIG's (crops are drawn in proportion to length)."""
     t0 = time.time()
     seqs = sequences(files)
+    pig_notes = sum(len(s) for s, _ in seqs)
+    seqs = seqs + list(mix or [])
     members: list[tuple[str, dict]] = []
     hp = dict(hyper or {})
     for seed in seeds:
@@ -123,5 +127,6 @@ def train_model(files: list[Path], kind: str = "crf", hyper: dict | None = None,
     info = {"kind": kind, "seeds": list(seeds) if kind != "hmm" else [], "pig_files": [p.name for p in files],
             "hyper": hyper_info,
             "pretrain_sequences": len(pretrain or []), "pretrain_steps": pretrain_steps if pretrain else 0,
+            "pig_notes": pig_notes, "mix_sequences": len(mix or []), "mix_notes": sum(len(s) for s, _ in mix or []),
             "train_seconds": round(time.time() - t0, 1)}
     return members, info
