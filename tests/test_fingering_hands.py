@@ -141,3 +141,20 @@ def test_bach_one_track_midi_fingered_without_repeats_or_stretches(shared_data):
     assert _problems(score.notes, fingers) == (0, 0)
     old = load_score(path, "split-at-C4")
     assert sum(_problems(old.notes, default_model().predict(old.notes))) > 0
+
+
+def test_one_staff_musicxml_is_split_by_the_separator(tmp_path):
+    import music21
+
+    part = music21.stream.Part()
+    for k in range(8):  # a melody above middle C over a bass far below: one staff
+        part.insert(k * 1.0, music21.note.Note(72 + (k % 3), quarterLength=1.0))
+        part.insert(k * 1.0, music21.note.Note(40 + (k % 2) * 7, quarterLength=1.0))
+    score = music21.stream.Score([part])
+    src = tmp_path / "one.musicxml"
+    score.write("musicxml", fp=str(src))
+    from apfd.fingering.scores import load_score
+
+    loaded = load_score(src)
+    assert set(loaded.notes.pitch[loaded.notes.hand == 1].tolist()) == {40, 47}
+    assert (load_score(src, "split-at-C4").notes.hand == (loaded.notes.pitch < 60)).all()

@@ -113,3 +113,16 @@ def test_pedagogy_command_on_the_shipped_model():
     assert 0 <= out["overall"]["notes"] <= 100
     text = CliRunner().invoke(app, ["pedagogy", "--failures", "2"])
     assert text.exit_code == 0 and "% of passages right" in text.output
+
+
+def test_training_material_never_holds_a_suite_passage():
+    from apfd.fingering.pedagogy import labelled_passages, training_passages
+
+    held = {(tuple(p.pitch), p.hand) for p in suite()}
+    train = training_passages()
+    assert train and not any((tuple(p.pitch), p.hand) in held for p in train)
+    seq, y = labelled_passages(train[:1])[0]
+    assert len(seq) == len(y) and set(y.tolist()) <= {0, 1, 2, 3, 4}
+    # labels follow the model's order of the notes (the left hand mirrored, chords by pitch)
+    p = train[0]
+    assert (y == np.array([min(s) - 1 for s in p.readings[0]])[seq.index]).all()

@@ -82,11 +82,14 @@ def train(pig: Path | None = typer.Option(None, "--pig", help="PIG root (default
           out: Path = typer.Option(..., "--out", help="model directory to write (the shipped model is "
                                                       "models/fingering: `make fingering-model` rewrites it)"),
           steps: int | None = typer.Option(None, "--steps", help="override training steps (quick runs)"),
-          seeds: int | None = typer.Option(None, "--seeds", help="ensemble size override")) -> None:
+          seeds: int | None = typer.Option(None, "--seeds", help="ensemble size override"),
+          mix_pedagogy: bool = typer.Option(False, "--mix-pedagogy", help="also train on passages generated "
+                                                                          "from the scale books' rules")) -> None:
     """Train the shipped recipe on PIG 031-150 (optionally pre-trained on the dataset) and write the model."""
     from apfd.fingering.recipe import train_shipped
 
-    manifest = train_shipped(pig, out, dataset, version, steps=steps, n_seeds=seeds, log=typer.echo)
+    manifest = train_shipped(pig, out, dataset, version, steps=steps, n_seeds=seeds, mix_pedagogy=mix_pedagogy,
+                             log=typer.echo)
     typer.echo(f"{out / manifest['file']}: sha256 {manifest['sha256']}")
 
 

@@ -24,7 +24,10 @@ ERGONOMICS = 3.0
 
 
 def train_shipped(pig: Path | None, out: Path, dataset: Path | None = None, version: str | None = None,
-                  steps: int | None = None, n_seeds: int | None = None, log=print) -> dict:
+                  steps: int | None = None, n_seeds: int | None = None, mix_pedagogy: bool = False,
+                  log=print) -> dict:
+    """``mix_pedagogy``: train on the pedagogy rules' own passages (``pedagogy.training_passages``,
+    never the suite's) along with PIG's; not the shipped recipe (docs/fingering.md)."""
     root = Path(pig) if pig else pig_dir()
     files = train_files(root)
     if not files:
@@ -40,8 +43,13 @@ def train_shipped(pig: Path | None, out: Path, dataset: Path | None = None, vers
         pretrain = dataset_sequences(df)
         ds_info = {"path": str(dataset), "version": name, "notes": df.height,
                    "confident_notes": int(sum(len(s) for s, _ in pretrain))}
+    mix = None
+    if mix_pedagogy:
+        from apfd.fingering.pedagogy import labelled_passages, training_passages
+
+        mix = labelled_passages(training_passages())
     members, info = train_model(files, KIND, hyper, seeds, pretrain=pretrain,
-                                pretrain_steps=min(PRETRAIN_STEPS, hyper["steps"]), log=log)
+                                pretrain_steps=min(PRETRAIN_STEPS, hyper["steps"]), mix=mix, log=log)
     if pretrain is not None:
         from apfd.fingering.pretrain import dataset_match_rate
 
