@@ -54,3 +54,5 @@ def test_the_weight_comes_from_the_manifest(tmp_path):
     assert _cost(p, strong.predict(p.notes())) == 0.0
     seq = hand_sequence(np.asarray(p.pitch), np.asarray(p.onset), np.asarray(p.offset), False)
     assert not np.allclose(strong.hand_scores(seq)[1], plain.hand_scores(seq)[1])
+    # the video prior asks for the learned chain alone: the rules' weight does not reach it
+    assert np.array_equal(strong.hand_scores(seq, rules=False)[1], plain.hand_scores(seq)[1])

@@ -36,7 +36,9 @@ def hand_prior(notes: Notes, rows: np.ndarray, left: bool) -> HandPrior:
     from apfd.fingering.model import default_model
 
     seq = hand_sequence(notes.pitch[rows], notes.onset[rows], notes.offset[rows], left, index=np.asarray(rows))
-    emit, trans, init = default_model().hand_scores(seq)
+    # the learned chain alone: the video decode's weight was set on it, and the video itself says
+    # what a hand can reach (the decode-time hand rules of apfd.fingering.ergonomics stay out)
+    emit, trans, init = default_model().hand_scores(seq, rules=False)
     emit = np.asarray(emit, float)
     init = np.asarray(init, float)
     return HandPrior(np.asarray(seq.index), emit - logsumexp(emit, axis=1, keepdims=True),

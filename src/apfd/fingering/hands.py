@@ -102,6 +102,7 @@ class HandModel:
     params: dict[str, np.ndarray]
 
     def left_logit(self, x: np.ndarray) -> np.ndarray:
+        """Per note (onset order) the left hand's logit."""
         p = self.params
         z = (x - p["mu"]) / p["sd"]
         return np.tanh(z @ p["w1"] + p["b1"]) @ p["w2"] + p["b2"]

@@ -42,15 +42,15 @@ class FingeringModel:
     #: weight of the hand's rules (ergonomics.py) against the learned scores; 0 = the network alone
     ergonomics: float = 0.0
 
-    def hand_scores(self, seq: HandSeq) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def hand_scores(self, seq: HandSeq, rules: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Members' log-scores averaged (weighted by member count when kinds are mixed), less the
-        weighted violations of the hand's rules."""
+        weighted violations of the hand's rules (``rules=False``: the learned scores alone)."""
         kinds = sorted({k for k, _ in self.members})
         parts = [(scores(k, [p for kk, p in self.members if kk == k], seq),
                   sum(kk == k for kk, _ in self.members)) for k in kinds]
         total = len(self.members)
         emit, trans, init = (sum(part[i] * w for part, w in parts) / total for i in range(3))
-        if self.ergonomics > 0:
+        if rules and self.ergonomics > 0:
             from apfd.fingering.ergonomics import penalties
 
             pen_emit, pen_trans = penalties(seq)
