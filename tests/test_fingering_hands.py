@@ -139,8 +139,11 @@ def test_bach_one_track_midi_fingered_without_repeats_or_stretches(shared_data):
     score = load_score(path)
     fingers = default_model().predict(score.notes)
     assert _problems(score.notes, fingers) == (0, 0)
+    # the rule before (split at C4) and the network alone: the same finger on neighbouring keys
+    from apfd.fingering.model import FingeringModel
+
     old = load_score(path, "split-at-C4")
-    assert sum(_problems(old.notes, default_model().predict(old.notes))) > 0
+    assert _problems(old.notes, FingeringModel(default_model().members).predict(old.notes))[0] > 0
 
 
 def test_one_staff_musicxml_is_split_by_the_separator(tmp_path):
