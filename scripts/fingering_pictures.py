@@ -1,7 +1,8 @@
 """The pictures of docs/fingering.md: the shipped model's fingering of a scale page and of real pieces.
 
-Writes docs/img/fingering-scales.svg (C, G, D and F major and A minor, two octaves, each hand
-alone, as the pedagogy suite plays them), docs/img/fingering-pig-017.svg (PIG piece 017, Mozart
+Writes docs/img/fingering-scales.svg (C, G, D and E major and A harmonic minor, two octaves, each
+hand alone, as the pedagogy suite plays them, in sixteenths at 100 bpm: one key signature spells
+them all), docs/img/fingering-pig-017.svg (PIG piece 017, Mozart
 K. 545, from the PIG file) and docs/img/fingering-bach-prelude.svg (the one-track MIDI of
 pianoray-bach, hands from the separator). The PIG and MIDI pictures are skipped when the real data
 is absent. Usage: python scripts/fingering_pictures.py [--out docs/img]
@@ -24,13 +25,12 @@ from apfd.outputs.exports.musicxml import render_score
 def scale_page() -> Notes:
     """Scales one after another, a bar's rest between them, right hand alone then left hand alone."""
     parts, t = [], 0.0
-    for tonic, minor in ((60, False), (67, False), (62, False), (65, False), (57, True)):
+    for tonic, minor in ((60, False), (55, False), (62, False), (64, False), (57, True)):
         for hand in (0, 1):
-            p = scale_passage(tonic - (12 if hand == 1 else 0) - (12 if tonic >= 65 and hand == 0 else 0),
-                              minor, hand, 2)
+            p = scale_passage(tonic - (12 if hand == 1 else 0), minor, hand, 2, step=0.15)
             n = p.notes()
             parts.append(Notes(n.onset + t, n.offset + t, n.pitch, n.hand))
-            t = float(n.offset.max()) + t + 0.5
+            t += 32 * 0.15  # two bars of 4/4 a scale (29 sixteenths and a rest)
     return Notes(*(np.concatenate([getattr(n, k) for n in parts]) for k in ("onset", "offset", "pitch", "hand")))
 
 
@@ -49,7 +49,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("docs/img"))
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    picture(Score(scale_page()), "Scales, each hand alone (shipped model)", args.out / "fingering-scales.svg")
+    picture(Score(scale_page()), "Scales, each hand alone (the shipped model's fingering)", args.out / "fingering-scales.svg")
     from apfd.config import settings
 
     data = settings().shared_data_dir
