@@ -154,34 +154,6 @@ def split_chords(left_logit: np.ndarray, chord: np.ndarray, pitch: np.ndarray | 
     return out
 
 
-SPLIT_STATES = np.arange(20.5, 109.0, 1.0)  # the split line lies between two keys
-
-
-def split_line(left_logit: np.ndarray, pitch: np.ndarray, chord: np.ndarray, smooth: float) -> np.ndarray:
-    """A split pitch per chord, by Viterbi: notes below it left, above it right. A chord's score is
-    its notes' log-probabilities on either side; moving the line costs ``smooth`` per semitone, so
-    one note the network doubts follows its neighbours."""
-    log_l = -np.logaddexp(0.0, -left_logit)
-    log_r = -np.logaddexp(0.0, left_logit)
-    below = pitch[:, None] < SPLIT_STATES[None, :]
-    note_score = np.where(below, log_l[:, None], log_r[:, None])  # [n, S]
-    n_chords = int(chord[-1]) + 1 if len(chord) else 0
-    emit = np.zeros((n_chords, len(SPLIT_STATES)))
-    np.add.at(emit, chord, note_score)
-    move = -smooth * np.abs(SPLIT_STATES[:, None] - SPLIT_STATES[None, :])  # [from, to]
-    score = emit[0].copy()
-    back = np.zeros((n_chords, len(SPLIT_STATES)), dtype=int)
-    for c in range(1, n_chords):
-        cand = score[:, None] + move
-        back[c] = cand.argmax(axis=0)
-        score = cand.max(axis=0) + emit[c]
-    path = np.zeros(n_chords, dtype=int)
-    path[-1] = int(score.argmax())
-    for c in range(n_chords - 1, 0, -1):
-        path[c - 1] = back[c, path[c]]
-    return (pitch < SPLIT_STATES[path][chord]).astype(int)
-
-
 def split_at_c4(pitch) -> np.ndarray:
     """The old rule, on request: below middle C is the left hand."""
     return np.where(np.asarray(pitch) >= 60, 0, 1)
@@ -280,18 +252,10 @@ def train_hands(xs: list[np.ndarray], ys: list[np.ndarray], hidden: int = HIDDEN
             "b2": np.asarray(b2, dtype=np.float64)}
 
 
-def _one_per_piece(files: list[Path]) -> list[Path]:
-    from apfd.fingering.data import piece_of
-
-    seen: dict[int, Path] = {}
-    for f in files:
-        seen.setdefault(piece_of(f), f)
-    return list(seen.values())
-
-
 def train_pig_hands(root: Path, out: Path, log=print) -> dict:
-    """Train on PIG 031-150 (each piece's first annotation: the notes and hands of a piece barely
-    differ between annotators), write hands.npz + hands.json with the accuracy on 001-030."""
+    """Train on PIG 031-150 (every annotation file: annotators differ on a few notes' hands), write
+    hands.npz + hands.json with the accuracy on 001-030. Chosen on 126-150 (fit on 031-125): every
+    file 93.29 %, one file per piece 92.94 %, 64 units and 400 iterations 93.01 %."""
     import time
 
     from apfd.fingering.data import heldout_files, train_files
@@ -299,7 +263,7 @@ def train_pig_hands(root: Path, out: Path, log=print) -> dict:
     from apfd.fingering.train import check_protocol
 
     t0 = time.time()
-    files = _one_per_piece(train_files(root))
+    files = train_files(root)
     check_protocol(files)
     xs, ys = [], []
     for f in files:
@@ -307,7 +271,7 @@ def train_pig_hands(root: Path, out: Path, log=print) -> dict:
         x, order, _ = hand_features(notes.pitch, notes.onset)
         xs.append(x)
         ys.append(notes.hand[order])
-    log(f"hands: {len(files)} pieces, {sum(len(y) for y in ys)} notes")
+    log(f"hands: {len(files)} files, {sum(len(y) for y in ys)} notes")
     params = train_hands(xs, ys, iters=ITERS)
     digest = save_hands(Path(out) / HANDS_FILE, params)
     info = {"file": HANDS_FILE, "sha256": digest, "pig_files": [f.name for f in files],
