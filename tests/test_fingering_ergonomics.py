@@ -7,7 +7,7 @@ import shutil
 
 import numpy as np
 
-from apfd.fingering.ergonomics import penalties
+from apfd.fingering.ergonomics import _step_penalty, penalties
 from apfd.fingering.features import hand_sequence
 from apfd.fingering.model import MODEL_DIR, load_dir
 from apfd.fingering.pedagogy import scale_passage, suite
@@ -56,3 +56,15 @@ def test_the_weight_comes_from_the_manifest(tmp_path):
     assert not np.allclose(strong.hand_scores(seq)[1], plain.hand_scores(seq)[1])
     # the video prior asks for the learned chain alone: the rules' weight does not reach it
     assert np.array_equal(strong.hand_scores(seq, rules=False)[1], plain.hand_scores(seq)[1])
+
+
+def test_all_steps_at_once_as_step_by_step():
+    rng = np.random.default_rng(3)
+    pitch = 60 + np.cumsum(rng.integers(-7, 8, 300)).clip(-30, 30)
+    onset = np.cumsum(rng.choice([0.0, 0.01, 0.1, 0.2, 0.5], 300))
+    seq = hand_sequence(pitch, onset, onset + 0.1, bool(rng.integers(2)))
+    _, trans = penalties(seq)
+    for i in range(1, len(seq)):
+        ref = _step_penalty(float(seq.pitch[i] - seq.pitch[i - 1]), float(seq.onset[i] - seq.onset[i - 1]),
+                            bool(seq.chord[i] == seq.chord[i - 1]))
+        assert np.allclose(trans[i], ref), i

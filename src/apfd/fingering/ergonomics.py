@@ -65,18 +65,35 @@ def _step_penalty(d: float, gap: float, chord: bool) -> np.ndarray:
 
 
 def penalties(seq: HandSeq) -> tuple[np.ndarray, np.ndarray]:
-    """(emit [n,5], trans [n,5,5]) violations of one canonical hand sequence (trans[0] zero)."""
+    """(emit [n,5], trans [n,5,5]) violations of one canonical hand sequence (trans[0] zero);
+    ``_step_penalty`` step by step, computed for all steps at once."""
     n = len(seq)
     emit = np.zeros((n, 5))
     trans = np.zeros((n, 5, 5))
-    p = seq.pitch.astype(float)
-    for i in range(1, n):
-        trans[i] = _step_penalty(p[i] - p[i - 1], float(seq.onset[i] - seq.onset[i - 1]),
-                                 bool(seq.chord[i] == seq.chord[i - 1]))
+    if n >= 2:
+        p = seq.pitch.astype(float)
+        d = np.diff(p)[:, None, None]
+        gap = np.diff(np.asarray(seq.onset, dtype=float))[:, None, None]
+        chord = (np.diff(seq.chord) == 0)[:, None, None]
+        a, b = _A[None], _B[None]
+        in_chord = (b <= a) + np.where(b > a, np.clip(d - MAX_SPAN, 0, None) / 2, 0)
+        up = d > 0
+        lo, hi = np.where(up, a, b), np.where(up, b, a)
+        dist = np.abs(d)
+        seq_pen = ((a == b) & (gap < LEGATO_S)).astype(float)
+        seq_pen += np.where((hi > lo) & (gap < QUICK_S), np.clip(dist - MAX_SPAN[lo, hi], 0, None) / 4, 0)
+        crossing = hi < lo
+        thumb_cross = crossing & (hi == 0) & (lo >= 1) & (lo <= 3)
+        seq_pen += np.where(thumb_cross, np.clip(dist - CROSS_REACH[lo], 0, None) / 2, 0)
+        seq_pen += crossing & ~thumb_cross
+        seq_pen *= d != 0
+        trans[1:] = np.where(chord, in_chord, seq_pen)
     black = is_black(seq.pitch)
     single = np.bincount(seq.chord)[seq.chord] == 1 if n else np.zeros(0, dtype=bool)
-    for i in range(1, n - 1):
-        if black[i] and single[i] and abs(p[i] - p[i - 1]) <= 2 and abs(p[i + 1] - p[i]) <= 2:
-            emit[i, 0] += 0.5
-            emit[i, 4] += 0.5
+    if n >= 3:
+        p = seq.pitch.astype(float)
+        run = np.zeros(n, dtype=bool)
+        run[1:-1] = black[1:-1] & single[1:-1] & (np.abs(p[1:-1] - p[:-2]) <= 2) & (np.abs(p[2:] - p[1:-1]) <= 2)
+        emit[run, 0] += 0.5
+        emit[run, 4] += 0.5
     return emit, trans

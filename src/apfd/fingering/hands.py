@@ -27,6 +27,7 @@ from apfd.errors import ModelError
 from apfd.fingering.features import CHORD_S
 
 WINDOWS = (0.5, 1.5, 4.0)
+MAX_WINDOW = 256
 HIDDEN = 32
 N_HAND_FEATURES = 7 * len(WINDOWS) + 6 + 2 + 6 + 2
 HANDS_FILE = "hands.npz"
@@ -61,9 +62,11 @@ def hand_features(pitch: np.ndarray, onset: np.ndarray) -> tuple[np.ndarray, np.
     p, t = pitch[order], onset[order]
     n = len(p)
     cols = []
+    idx = np.arange(n)
     for w in WINDOWS:
-        lo_i = np.searchsorted(t, t - w, side="left")
-        hi_i = np.searchsorted(t, t + w, side="right")
+        # at most MAX_WINDOW notes either side: a score of many notes struck at once stays linear
+        lo_i = np.maximum(np.searchsorted(t, t - w, side="left"), idx - MAX_WINDOW)
+        hi_i = np.minimum(np.searchsorted(t, t + w, side="right"), idx + MAX_WINDOW + 1)
         csum = np.concatenate([[0.0], np.cumsum(p)])
         mean = (csum[hi_i] - csum[lo_i]) / np.maximum(hi_i - lo_i, 1)
         lo = np.array([p[a:b].min() for a, b in zip(lo_i, hi_i)])
