@@ -15,7 +15,6 @@ import numpy as np
 from apfd.errors import InputError
 from apfd.fingering.pig import Notes, read_pig
 
-SPLIT_PITCH = 60
 SECONDS_PER_QUARTER = 0.5  # MusicXML offsets -> seconds (the models only see relative timing)
 
 
@@ -32,13 +31,10 @@ def _notes(onset, offset, pitch, hand) -> Notes:
     return Notes(np.asarray(onset, float), np.asarray(offset, float), np.asarray(pitch, int), np.asarray(hand, int))
 
 
-def split_hands(pitch: np.ndarray) -> np.ndarray:
-    return np.where(np.asarray(pitch) >= SPLIT_PITCH, 0, 1)
-
-
 def read_midi(path: Path, hands: str = "model") -> Score:
     """Hands from the tracks (the highest-sounding track is the right hand, the lowest the left, one
-    between them the nearer one's), or a split at middle C when one track holds both; read and
+    between them the nearer one's), or by ``hands`` (the separator, or a split at middle C) when one
+    track holds both; read and
     checked by ``apfd.midi.read_tracks``."""
     from apfd.midi import read_tracks
 
