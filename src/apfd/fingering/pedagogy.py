@@ -13,7 +13,8 @@ The rules are written out per family below, each with the books that print it:
   Cadences* (Alfred, 1994): the same scale and arpeggio fingerings, block and broken triads;
 - C.-L. Hanon, *The Virtuoso Pianist*, Part III nos. 39 (the 24 scales), 40 (chromatic) and 41
   (arpeggios): the scale fingerings again;
-- C. Czerny, *The Art of Finger Dexterity* Op. 740: fast repeated notes changed 3-2-1;
+- C. Czerny's studies (the *School of Velocity* Op. 299, *The Art of Finger Dexterity* Op. 740):
+  a fast repeated key takes changing fingers, 3-2-1 (4-3-2 in some editions);
 - Alfred's *Basic Piano Library* and J. Bastien, *Piano Basics*: five-finger positions and
   the repeated notes of a slow melody (one finger per key);
 - Mozart, Sonata K. 545 (Henle and Bärenreiter urtexts, editors' fingering) and the common
@@ -247,8 +248,8 @@ def melody_repeats_passage(tonic: int, hand: int, step: float = 0.5) -> Passage:
 
 
 def fast_repeats_passage(start: int, hand: int, step: float = 0.1) -> Passage:
-    """Fast repeated notes in threes on four rising keys, the fingers changed 3 2 1 (Czerny Op. 740;
-    4 3 2 in some editions), a rest between the groups."""
+    """Fast repeated notes in threes on four rising keys, the fingers changed 3 2 1 (as in Czerny's
+    studies; 4 3 2 in some editions), a rest between the groups."""
     keys = [start + d for d in MAJOR[:4]] if hand == 0 else [start - d for d in MAJOR[:4]]
     pitch = [k for k in keys for _ in range(3)]
     slots = [5 * g + i for g in range(4) for i in range(3)]
