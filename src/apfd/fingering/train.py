@@ -100,24 +100,25 @@ def write(out_dir: Path, members: list[tuple[str, dict]], info: dict) -> dict:
 
 def train_model(files: list[Path], kind: str = "crf", hyper: dict | None = None, seeds: tuple[int, ...] = (0,),
                 pretrain: list[tuple[HandSeq, np.ndarray]] | None = None, pretrain_steps: int = 0,
-                mix: list[tuple[HandSeq, np.ndarray]] | None = None,
+                mix: list[tuple[HandSeq, np.ndarray]] | None = None, mix_seeds: tuple[int, ...] = (),
                 log=print) -> tuple[list[tuple[str, dict]], dict]:
-    """Train ``kind`` (an ensemble over ``seeds``); returns members and manifest info. ``mix``: more
-    labelled sequences trained on with PIG's (crops are drawn in proportion to length)."""
+    """Train ``kind`` (an ensemble over ``seeds``) on PIG, and one more member per ``mix_seeds`` on PIG
+    and ``mix`` together (crops are drawn in proportion to length); returns members and manifest info."""
     t0 = time.time()
     seqs = sequences(files)
     pig_notes = sum(len(s) for s, _ in seqs)
-    seqs = seqs + list(mix or [])
+    mixed = seqs + list(mix or [])
     members: list[tuple[str, dict]] = []
     hp = dict(hyper or {})
-    for seed in seeds:
-        if kind == "hmm":
-            members.append(("hmm", train_hmm(seqs)))
-            break
-        warm = None
-        if pretrain:
-            warm = train_net(kind, pretrain, {**hp, "seed": seed}, steps=pretrain_steps, log=log)
-        members.append((kind, train_net(kind, seqs, {**hp, "seed": seed}, warm=warm, log=log)))
+    for data, group in ((seqs, seeds), (mixed, mix_seeds if mix else ())):
+        for seed in group:
+            if kind == "hmm":
+                members.append(("hmm", train_hmm(data)))
+                break
+            warm = None
+            if pretrain:
+                warm = train_net(kind, pretrain, {**hp, "seed": seed}, steps=pretrain_steps, log=log)
+            members.append((kind, train_net(kind, data, {**hp, "seed": seed}, warm=warm, log=log)))
     if kind == "hmm":
         hyper_info: dict = {"alpha": 0.5}
     else:
@@ -127,6 +128,7 @@ def train_model(files: list[Path], kind: str = "crf", hyper: dict | None = None,
     info = {"kind": kind, "seeds": list(seeds) if kind != "hmm" else [], "pig_files": [p.name for p in files],
             "hyper": hyper_info,
             "pretrain_sequences": len(pretrain or []), "pretrain_steps": pretrain_steps if pretrain else 0,
-            "pig_notes": pig_notes, "mix_sequences": len(mix or []), "mix_notes": sum(len(s) for s, _ in mix or []),
+            "pig_notes": pig_notes, "mix_seeds": list(mix_seeds) if mix else [],
+            "mix_sequences": len(mix or []), "mix_notes": sum(len(s) for s, _ in mix or []),
             "train_seconds": round(time.time() - t0, 1)}
     return members, info
