@@ -84,8 +84,8 @@ def train(pig: Path | None = typer.Option(None, "--pig", help="PIG root (default
           steps: int | None = typer.Option(None, "--steps", help="override training steps (quick runs)"),
           seeds: int | None = typer.Option(None, "--seeds", help="ensemble size override"),
           mix_pedagogy: bool = typer.Option(False, "--mix-pedagogy", help="train every member on passages generated "
-                                                                          "from the scale books' rules too (the shipped "
-                                                                          "recipe mixes them into 2 of its 7 members)")) -> None:
+                                                                          "from the scale books' rules too (not the "
+                                                                          "shipped recipe)")) -> None:
     """Train the shipped recipe on PIG 031-150 (optionally pre-trained on the dataset) and write the model."""
     from apfd.fingering.recipe import train_shipped
 

@@ -17,11 +17,12 @@ from apfd.fingering.train import check_protocol, train_model, write
 KIND = "crf"
 HYPER: dict = {"steps": 1500, "crop": 128, "batch": 16, "dropout": 0.3, "aux": 0.3, "smoothing": 0.1}
 SEEDS = (0, 1, 2, 3, 4)
-#: two more members trained on PIG and the passages generated from the scale books' rules
-#: (pedagogy.training_passages, never the suite's): chosen on 126-150 with models fit on 031-125,
+#: members trained on PIG and the passages generated from the scale books' rules
+#: (pedagogy.training_passages, never the suite's): none. On 126-150 with models fit on 031-125,
 #: three PIG members 75.23 (pedagogy suite 72.6 % of notes), + one mixed 75.48 (80.5 %), + two
-#: 75.10 (84.4 %); all mixed 74.32 (92.0 %)
-MIX_SEEDS = (0, 1)
+#: 75.10 (84.4 %); but five PIG members + (0, 1) mixed, trained on 031-150, gave PIG 001-030 M_gen
+#: 69.77 (pedagogy 81.2 % / 34.2 %), under the 69.9 the shipped model must keep
+MIX_SEEDS: tuple[int, ...] = ()
 PRETRAIN_STEPS = 500
 #: weight of the hand's rules in the decode (ergonomics.py), chosen on 126-150 with a model fit on
 #: 031-125 (validation M_gen 75.4 / 75.9 / 76.3 / 75.6 / 75.5 at 0 / 1 / 3 / 5 / 8); kept in the manifest
@@ -32,8 +33,8 @@ def train_shipped(pig: Path | None, out: Path, dataset: Path | None = None, vers
                   steps: int | None = None, n_seeds: int | None = None, mix_pedagogy: bool = False,
                   log=print) -> dict:
     """``mix_pedagogy``: every member trained on the rules' passages along with PIG's (not shipped);
-    by default the SEEDS members on PIG and the MIX_SEEDS ones on both (``n_seeds``: n PIG
-    members and 2n // 5 mixed)."""
+    by default the SEEDS members on PIG and the MIX_SEEDS ones (none) on both (``n_seeds``: n PIG
+    members and as many mixed in proportion)."""
     root = Path(pig) if pig else pig_dir()
     files = train_files(root)
     if not files:
@@ -41,7 +42,7 @@ def train_shipped(pig: Path | None, out: Path, dataset: Path | None = None, vers
     check_protocol(files)
     hyper = {**HYPER, **({"steps": steps} if steps else {})}
     seeds = tuple(range(n_seeds)) if n_seeds else SEEDS
-    mix_seeds = tuple(range(2 * n_seeds // 5)) if n_seeds else MIX_SEEDS
+    mix_seeds = tuple(range(len(MIX_SEEDS) * n_seeds // len(SEEDS))) if n_seeds else MIX_SEEDS
     if mix_pedagogy:
         seeds, mix_seeds = (), seeds
     pretrain, ds_info = None, None
