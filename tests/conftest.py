@@ -19,6 +19,8 @@ os.environ["PREFECT_SERVER_ANALYTICS_ENABLED"] = "false"
 os.environ["PREFECT_LOGGING_LEVEL"] = "WARNING"
 # and the APFD state (APFD_HOME: dataset, work, caches, inbox) too: the default home is the checkout
 os.environ["APFD_HOME"] = str(_PREFECT_TMP / "apfd-home")
+# the real data stays where the checkout's neighbour has it (its default follows APFD_HOME's parent)
+os.environ.setdefault("APFD_SHARED_DATA", str(ROOT.parent / "shared" / "data"))
 
 
 def shared_data_dir() -> Path:

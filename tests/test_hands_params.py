@@ -54,7 +54,7 @@ def test_the_variant_script_runs_the_setting_it_is_given(sample_dir, tmp_path):
     for report in (default, variant):
         assert report["landmark_crops"] == report["survey_crops"] + report["press_crops"]
         assert 0.0 <= report["accuracy"] <= 1.0 and report["crop_cpu_ms_one_thread"] > 0
-        assert [row["stage"] for row in report["stages"]][:3] == ["read-inputs", "keyboard", "hands-survey"]
+        assert [row["stage"] for row in report["stages"]][:4] == ["transcribe", "read-inputs", "keyboard", "hands-survey"]
     proc, _ = _variant(sample_dir, "--set", "survey_every=often")
     assert proc.returncode != 0 and proc.stderr.strip() == "tracker_variant: survey_every wants int, not 'often'"
     n_notes = read_notes(tmp_path / "default" / "notes.parquet").num_rows
