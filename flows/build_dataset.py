@@ -17,7 +17,8 @@ import apfd
 from apfd import stop
 from apfd.config import settings
 from apfd.dataset import tables as ds
-from apfd.dataset.catalog import CatalogEntry, allowed_roots, check_inside
+from apfd.dataset.catalog import CatalogEntry, allowed_roots
+from apfd.paths import check_inside
 from apfd.dataset.fetch import Downloader, is_url
 from apfd.errors import ApfdError, InputError
 from apfd.tasks.parameters import checked

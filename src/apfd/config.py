@@ -15,6 +15,7 @@ from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from apfd.home import default_home
+from apfd.paths import expand
 
 
 class Settings(BaseSettings):
@@ -53,16 +54,8 @@ class Settings(BaseSettings):
                      "shared_data", mode="before")
     @classmethod
     def _one_path_policy(cls, v):
-        """Every folder setting read one way: ``~`` expanded here (deltalake would expand it, the lock file
-        and the printed path would not), an empty value refused (it meant the working folder itself)."""
-        if v is None:
-            return v
-        if not str(v).strip():
-            raise ValueError("must not be empty (unset it for the default)")
-        try:
-            return Path(str(v)).expanduser()
-        except RuntimeError:  # ~name of no user on this machine
-            raise ValueError(f"{str(v).split('/')[0]!r} is no user's home folder here") from None
+        """Every folder setting read by the one path policy (``apfd.paths.expand``)."""
+        return v if v is None else expand(v)
 
     @field_validator("home", mode="after")
     @classmethod
@@ -74,10 +67,7 @@ class Settings(BaseSettings):
     @classmethod
     def _expand_roots(cls, roots):
         if isinstance(roots, (list, tuple)):
-            try:
-                return [Path(str(r)).expanduser() if str(r).strip() else r for r in roots]
-            except RuntimeError:  # ~name of no user on this machine
-                raise ValueError("a root names no user's home folder here") from None
+            return [expand(r) if str(r).strip() else r for r in roots]  # an empty one: refused below
         return roots
 
     @field_validator("allowed_roots", mode="after")

@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from apfd.errors import InputError
+from apfd.paths import expand, inside
 
 
 def service_roots() -> list[Path]:
@@ -27,15 +28,15 @@ def check_parameter(value: Path | str | None, name: str, remote: bool) -> Path |
     is used). Whether a run is remote is Prefect's to say (``apfd.tasks.parameters``)."""
     if value is None:
         return None
-    if not str(value).strip():
-        raise InputError(f"parameter {name} is empty")
-    path = Path(str(value)).expanduser().resolve()
+    try:
+        path = expand(value).resolve()
+    except ValueError as exc:
+        raise InputError(f"parameter {name} {exc}") from None
     if path == Path(path.anchor):
         raise InputError(f"parameter {name}={value} is the file system's root")
     if not remote:
-        return Path(value)
-    roots = service_roots()
-    if not any(path == r or r in path.parents for r in roots):
+        return expand(value)
+    if not inside(path, service_roots()):
         raise InputError(f"parameter {name}={value} is outside the service's folders (APFD_HOME, the dataset, "
                          f"work, inbox and corrections folders, APFD_ALLOWED_ROOTS)")
     return path

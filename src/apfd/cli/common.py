@@ -46,6 +46,41 @@ def check_numbers(values: dict) -> None:
                              else f"{option} must be between {lo} and {hi}, not {v}")
 
 
+def expand_paths(fn, values: dict) -> dict:
+    """The path options and arguments read by the one path policy (``apfd.paths.expand``: ``~``
+    expanded, a ``~user`` of nobody or a NUL refused in one line)."""
+    from apfd.errors import InputError
+    from apfd.paths import expand
+
+    out = dict(values)
+    for name, v in values.items():
+        try:
+            if isinstance(v, Path):
+                out[name] = expand(v)
+            elif isinstance(v, (list, tuple)) and v and all(isinstance(p, Path) for p in v):
+                out[name] = type(v)(expand(p) for p in v)
+        except ValueError as exc:
+            raise InputError(f"{_option(fn, name)} {printable(str(exc))}") from None
+    return out
+
+
+def _option(fn, name: str) -> str:
+    """How the user wrote ``fn``'s parameter ``name``: its first option (``--out``), else its name
+    in capitals (an argument: ``VIDEO``)."""
+    import inspect
+    import typing
+
+    hints = typing.get_type_hints(fn, include_extras=True)
+    param = inspect.signature(fn).parameters.get(name)
+    for meta in (*getattr(hints.get(name), "__metadata__", ()), getattr(param, "default", None)):
+        # typer.Option("--out") keeps "--out" as its default inside Annotated, in param_decls outside it
+        given = (getattr(meta, "default", None), *(getattr(meta, "param_decls", None) or ()))
+        decls = [d for d in given if isinstance(d, str) and d.startswith("--")]
+        if decls:
+            return decls[0]
+    return name.upper()
+
+
 def one_line_errors(fn):
     """Turn expected failures into one stderr line + exit 2; anything else into exit 1."""
 
@@ -53,7 +88,7 @@ def one_line_errors(fn):
     def wrapper(*args, **kwargs):
         try:
             check_numbers(kwargs)
-            return fn(*args, **kwargs)
+            return fn(*args, **expand_paths(fn, kwargs))
         except ApfdError as exc:
             print(f"apfd: error: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}", file=sys.stderr)
             raise typer.Exit(exc.exit_code) from None

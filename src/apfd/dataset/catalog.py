@@ -28,7 +28,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from apfd.errors import InputError
 from apfd.pipeline.params import is_safe_id
-from apfd.dataset.fetch import check_url, file_url_path, inside, is_file_url, is_url
+from apfd.dataset.fetch import check_url, file_url_path, is_file_url, is_url
+from apfd.paths import inside
 
 VIDEO_SUFFIXES = (".mp4", ".mov", ".mkv", ".webm", ".avi", ".m4v")
 MIDI_SUFFIXES = (".mid", ".midi")
@@ -96,14 +97,6 @@ def allowed_roots(catalog: Path | None, inbox: Path | None) -> list[Path]:
 
     roots = [Path(catalog).resolve().parent] if catalog else []
     return [*roots, *([Path(inbox)] if inbox else []), *settings().allowed_roots]
-
-
-def check_inside(path: Path, roots: list[Path]) -> Path:
-    """``path`` resolved, when it lies inside ``roots`` (checked again when the build reads it:
-    a symlink swapped after the catalog was loaded does not get out)."""
-    if not inside(path, roots):
-        raise InputError(f"path outside the allowed folders: {path}")
-    return Path(path).resolve()
 
 
 MAX_CATALOG_BYTES = 16 * 2**20

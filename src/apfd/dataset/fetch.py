@@ -13,6 +13,7 @@ from urllib.parse import unquote, urlparse, urlunparse
 
 from apfd.contract import atomic_write_bytes
 from apfd.errors import InputError
+from apfd.paths import inside
 
 ALLOWED_SCHEMES = ("https", "http", "file")
 
@@ -21,14 +22,6 @@ ALLOWED_SCHEMES = ("https", "http", "file")
 _SCHEME = re.compile(r"^\s*([A-Za-z][A-Za-z0-9+.-]*):")
 
 
-
-def inside(path: Path, roots: list[Path]) -> bool:
-    """Whether ``path``, symlinks resolved, lies in one of ``roots``."""
-    try:
-        real = Path(path).resolve()
-        return any(real.is_relative_to(Path(r).resolve()) for r in roots)
-    except (OSError, RuntimeError, ValueError):  # a symlink loop, an undecodable name: not inside
-        return False
 
 def _scheme(value: str) -> str | None:
     m = _SCHEME.match(value)

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from apfd.dataset.catalog import MIDI_SUFFIXES, VIDEO_SUFFIXES, CatalogEntry
-from apfd.dataset.fetch import inside
+from apfd.paths import inside
 from apfd.pipeline.params import is_safe_id
 
 log = logging.getLogger("apfd")
