@@ -92,9 +92,11 @@ bench-mediapipe-env:
 	$(PYTHON) -m venv .venv-mediapipe
 	.venv-mediapipe/bin/pip install -q "mediapipe==0.10.14" "numpy<2"
 
-# Long property-test run of the MIDI reader, catalog parser, notes contract, score formats and folder settings.
+# Long property-test run of the MIDI reader, catalog parser, notes contract, score formats, folder settings,
+# corrections files and command lines. Each example is bounded by its test; the suite's 10-minute limit a
+# test is not meant for 5,000 of them (the MusicXML property alone takes ~10 minutes on two cores).
 fuzz: $(STAMP)
-	APFD_FUZZ_EXAMPLES=5000 $(BIN)/pytest -q tests/test_fuzz.py tests/test_fuzz_scores.py tests/test_fuzz_inputs.py
+	APFD_FUZZ_EXAMPLES=5000 $(BIN)/pytest -q --timeout 3600 tests/test_fuzz.py tests/test_fuzz_scores.py tests/test_fuzz_inputs.py
 
 # Fingering prediction (docs/fingering.md): re-create models/fingering/ from ../shared/data/pig
 # (the `train` extra: JAX + optax on the CPU), retrain and compare byte for byte, or print the results table.
