@@ -80,6 +80,7 @@ deploy: $(STAMP)
 # MediaPipe Hands frames/s on the same files; dataset commit and query times.
 bench: $(STAMP)
 	$(BIN)/python bench/run.py
+	$(BIN)/python bench/landmark_batch.py
 
 # Incremental refresh, whole commands: `apfd build` of 20 synthetic videos, `apfd refresh` with 1 new
 # video, `apfd build` with nothing new (no version); with the temporary server and with a running
