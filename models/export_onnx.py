@@ -15,19 +15,18 @@ Needs the ``export`` extra (tflite, onnx, ai-edge-litert) and onnxruntime.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import shutil
 import subprocess
 import sys
 import tempfile
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from apfd.fingerprint import file_sha256
-from apfd.model_files import tflite_to_onnx
+from apfd.model_files import tflite_to_onnx, wheels
+from apfd.model_files.wheels import ExportError, sha256_bytes
 
 HERE = Path(__file__).resolve().parent
 
@@ -94,46 +93,18 @@ Apache License, Version 2.0; the licence text below is copied verbatim from
 """
 
 
-class ExportError(Exception):
-    pass
-
-
-def sha256_bytes(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
-
-
 # --------------------------------------------------------------------------- wheel
 def download_wheel(dest: Path) -> Path:
     """Fetch exactly the pinned wheel with pip (platform flags make it host-independent)."""
-    target = dest / WHEEL
-    if target.is_file() and file_sha256(target) == WHEEL_SHA256:
-        return target
-    cmd = [sys.executable, "-m", "pip", "download", "--no-deps", "--only-binary=:all:",
-           "--platform", "manylinux_2_17_x86_64", "--python-version", "3.11",
-           "--implementation", "cp", "--abi", "cp311",
-           f"{PACKAGE}=={VERSION}", "-d", str(dest)]
-    print("+", " ".join(cmd), file=sys.stderr)
-    subprocess.run(cmd, check=True, stdout=sys.stderr)
-    if not target.is_file():
-        raise ExportError(f"pip did not produce {WHEEL} in {dest}")
-    return target
+    return wheels.download_wheel(dest, PACKAGE, VERSION, WHEEL, WHEEL_SHA256,
+                                 ("--platform", "manylinux_2_17_x86_64", "--python-version", "3.11",
+                                  "--implementation", "cp", "--abi", "cp311"))
 
 
 def read_wheel(wheel: Path) -> dict[str, bytes]:
     """The pinned members of the wheel, sha256-checked."""
-    digest = file_sha256(wheel)
-    if digest != WHEEL_SHA256:
-        raise ExportError(f"{wheel} has sha256 {digest}, expected {WHEEL_SHA256}")
-    members: dict[str, bytes] = {}
-    with zipfile.ZipFile(wheel) as zf:
-        for spec in MODELS.values():
-            data = zf.read(spec["source_path"])
-            got = sha256_bytes(data)
-            if got != spec["source_sha256"]:
-                raise ExportError(f"{spec['source_path']} has sha256 {got}, expected {spec['source_sha256']}")
-            members[spec["source_path"]] = data
-        members[LICENSE_MEMBER] = zf.read(LICENSE_MEMBER)
-    return members
+    pinned: dict[str, str | None] = {spec["source_path"]: spec["source_sha256"] for spec in MODELS.values()}
+    return wheels.read_members(wheel, WHEEL_SHA256, {**pinned, LICENSE_MEMBER: None})
 
 
 # --------------------------------------------------------------------------- convert + verify
