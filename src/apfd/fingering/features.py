@@ -47,6 +47,19 @@ class HandSeq:
         return len(self.index)
 
 
+def chord_ids(onset: np.ndarray, within: float = CHORD_S) -> np.ndarray:
+    """Chord id per note of an onset-sorted array (onsets within ``within`` of the chord's first)."""
+    chord = np.zeros(len(onset), dtype=int)
+    start = onset[0] if len(onset) else 0.0
+    for i in range(1, len(onset)):
+        if onset[i] - start > within:
+            start = onset[i]
+            chord[i] = chord[i - 1] + 1
+        else:
+            chord[i] = chord[i - 1]
+    return chord
+
+
 def hand_sequence(pitch: np.ndarray, onset: np.ndarray, offset: np.ndarray, left: bool,
                   index: np.ndarray | None = None) -> HandSeq:
     """Order one hand's notes (onset, then canonical pitch inside a chord)."""
@@ -54,15 +67,7 @@ def hand_sequence(pitch: np.ndarray, onset: np.ndarray, offset: np.ndarray, left
     canon = MIRROR - pitch if left else pitch
     idx = np.arange(len(pitch)) if index is None else np.asarray(index)
     order0 = np.lexsort((canon, onset))
-    on = np.asarray(onset, dtype=float)[order0]
-    chord = np.zeros(len(on), dtype=int)
-    start = on[0] if len(on) else 0.0
-    for i in range(1, len(on)):
-        if on[i] - start > CHORD_S:
-            start = on[i]
-            chord[i] = chord[i - 1] + 1
-        else:
-            chord[i] = chord[i - 1]
+    chord = chord_ids(np.asarray(onset, dtype=float)[order0])
     order = order0[np.lexsort((canon[order0], chord))]
     return HandSeq(idx[order], canon[order], np.asarray(onset, float)[order],
                    np.asarray(offset, float)[order], left, chord)

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from apfd.errors import ModelError
-from apfd.fingering.features import CHORD_S
+from apfd.fingering.features import chord_ids
 
 WINDOWS = (0.5, 1.5, 4.0)
 MAX_WINDOW = 256
@@ -39,19 +39,6 @@ MODES = ("model", "split-at-C4")
 
 #: notes struck within this of a group's first are split together (a rolled chord of a performance)
 STRUCK_S = 0.06
-
-
-def _chords(onset: np.ndarray, within: float = CHORD_S) -> np.ndarray:
-    """Chord id per note of an onset-sorted array (onsets within ``within`` of the chord's first)."""
-    chord = np.zeros(len(onset), dtype=int)
-    start = onset[0] if len(onset) else 0.0
-    for i in range(1, len(onset)):
-        if onset[i] - start > within:
-            start = onset[i]
-            chord[i] = chord[i - 1] + 1
-        else:
-            chord[i] = chord[i - 1]
-    return chord
 
 
 def hand_features(pitch: np.ndarray, onset: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -75,7 +62,7 @@ def hand_features(pitch: np.ndarray, onset: np.ndarray) -> tuple[np.ndarray, np.
         above = np.array([np.sum(p[a:b] > q) for a, b, q in zip(lo_i, hi_i, p)], dtype=float)
         cols += [(p - lo) / 12, (hi - p) / 12, (p - mean) / 12, (p - lo) / (hi - lo + 1),
                  below / np.maximum(below + above, 1), np.log1p(below), np.log1p(above)]
-    chord = _chords(t)
+    chord = chord_ids(t)
     size = np.bincount(chord)[chord].astype(float)
     first = np.searchsorted(chord, chord)
     rank = np.arange(n) - first
@@ -120,7 +107,7 @@ class HandModel:
         s = self.left_logit(x)
         # a group struck together is sorted by pitch inside for the split
         t = np.asarray(onset, dtype=float)[order]
-        group = _chords(t, STRUCK_S)
+        group = chord_ids(t, STRUCK_S)
         inside = np.lexsort((np.asarray(pitch, dtype=float)[order], group))
         split = split_chords(s[inside], group[inside], np.asarray(pitch, dtype=float)[order][inside])
         out_sorted = np.zeros(n, dtype=int)
