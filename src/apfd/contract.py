@@ -32,7 +32,8 @@ MEASURED = ("ok", "unaligned", "human")
 #: why a measured note's confidence is at most 0.9 (``apfd.assignment.doubts``): the picture's two
 #: best fingers close, the thumb drawn past the index, the musical prior for another finger, the
 #: press frames disagreeing, a window the clock line fits worse, a note the transcription doubts
-DOUBTS = ("close_call", "thumb_index_swap", "prior_disagrees", "frames_disagree", "weak_alignment", "unsure_note")
+DECODE_DOUBTS = ("close_call", "thumb_index_swap", "prior_disagrees", "frames_disagree")  # video.json's too
+DOUBTS = (*DECODE_DOUBTS, "weak_alignment", "unsure_note")
 
 NOTES_SCHEMA = pa.schema(
     [

@@ -29,13 +29,14 @@ def check_parameter(value: Path | str | None, name: str, remote: bool) -> Path |
     if value is None:
         return None
     try:
-        path = expand(value).resolve()
+        given = expand(value)
     except ValueError as exc:
         raise InputError(f"parameter {name} {exc}") from None
+    path = given.resolve()
     if path == Path(path.anchor):
         raise InputError(f"parameter {name}={value} is the file system's root")
     if not remote:
-        return expand(value)
+        return given
     if not inside(path, service_roots()):
         raise InputError(f"parameter {name}={value} is outside the service's folders (APFD_HOME, the dataset, "
                          f"work, inbox and corrections folders, APFD_ALLOWED_ROOTS)")

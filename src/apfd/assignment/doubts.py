@@ -24,12 +24,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from apfd.contract import DOUBTS
+from apfd.contract import DECODE_DOUBTS, DOUBTS
 
 UNSURE = 0.9
 CLOSE = 0.25
 SUPPORTED = 0.99
-REASONS = DOUBTS[:4]  # the picture's and the prior's (video.json's ``assignment.unsure``)
+REASONS = DECODE_DOUBTS  # the picture's and the prior's (video.json's ``assignment.unsure``)
 
 
 def unsure_notes(evidence: np.ndarray, probs: np.ndarray, ok: np.ndarray, ll: np.ndarray, valid: np.ndarray,
