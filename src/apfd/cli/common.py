@@ -94,16 +94,14 @@ def one_line_errors(fn):
             raise typer.Exit(exc.exit_code) from None
         except (typer.Exit, typer.Abort, KeyboardInterrupt):
             raise
-        except OSError as exc:
-            if exc.errno not in PATH_ERRNOS or exc.filename is None:
-                raise _internal(exc) from None
-            # a path the user named that the system refuses (too long, not a folder, no permission)
-            print(f"apfd: error: {exc.strerror}: {printable(str(exc.filename))}", file=sys.stderr)
-            raise typer.Exit(2) from None
         except Exception as exc:
             if stop.requested():  # failed while stopping (a Prefect API call that raced the stop): it stopped
                 print(f"apfd: error: {stop.message()}", file=sys.stderr)
                 raise typer.Exit(stop.stopped().exit_code) from None
+            if isinstance(exc, OSError) and exc.errno in PATH_ERRNOS and exc.filename is not None:
+                # a path the user named that the system refuses (too long, not a folder, no permission)
+                print(f"apfd: error: {exc.strerror}: {printable(str(exc.filename))}", file=sys.stderr)
+                raise typer.Exit(2) from None
             raise _internal(exc) from None
 
     return wrapper
