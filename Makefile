@@ -10,7 +10,7 @@ STAMP   := $(VENV)/.installed
 export PREFECT_SERVER_ANALYTICS_ENABLED := false
 PREFECT_ENV = eval "$$($(BIN)/apfd home --env)" &&
 
-.PHONY: run test lint install models models-check transcription-model transcription-model-check transcription-eval eval-synthetic bench bench-refresh bench-mediapipe-env fuzz server worker deploy clean \
+.PHONY: run test lint install models models-check transcription-model transcription-model-check transkun-model transkun-model-check transcription-eval eval-synthetic bench bench-refresh bench-mediapipe-env fuzz server worker deploy clean \
         fingering-model fingering-check fingering-table hands-model hands-check
 
 $(STAMP): pyproject.toml requirements.lock
@@ -47,6 +47,15 @@ transcription-model: $(STAMP)
 
 transcription-model-check: $(STAMP)
 	$(BIN)/python models/export_transcription.py --check
+
+# Re-create models/transkun/ from the pinned transkun wheel (needs the `transkun-export` extra: torch, onnx).
+transkun-model: $(STAMP)
+	$(BIN)/pip install -q -c requirements.lock -e '.[dev,transkun-export]'
+	$(BIN)/python models/export_transkun.py
+
+transkun-model-check: $(STAMP)
+	$(BIN)/pip install -q -c requirements.lock -e '.[dev,transkun-export]'
+	$(BIN)/python models/export_transkun.py --check
 
 # Note-onset F1 of the transcription on Bach's audio and rendered PIG pieces (needs fluidsynth, fluid-soundfont-gm).
 transcription-eval: $(STAMP)

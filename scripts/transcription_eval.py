@@ -9,7 +9,7 @@ Sets:
   author; audio time ~= MIDI time + 0.05 s, meta.json) against ``midi.mid``; the constant shift
   is fitted (median onset difference of the matched notes, within +-0.1 s) and reported.
 - ``pig``: the first annotator's file of PIG pieces 001.. (the test pieces: 001-030 are the ones
-  with several annotators) rendered to 22050 Hz with FluidSynth and the GM soundfont
+  with several annotators) rendered to 44100 Hz with FluidSynth and the GM soundfont
   (``FluidR3_GM.sf2``), reverb and chorus off ("clean"), then "noisy": the clean render convolved
   with an exponentially decaying noise room response (RT60 0.8 s, 30 % wet) plus white noise
   at 20 dB SNR (seeded).
@@ -17,6 +17,7 @@ Sets:
 FluidSynth and the soundfont are Debian packages: ``apt-get install fluidsynth fluid-soundfont-gm``
 (the script says so and skips the PIG set when they are missing). CPU time is the process's
 (user + system) over the transcription only, per minute of audio, with onnxruntime on 2 threads.
+The transcriber is the one in use (``APFD_TRANSCRIBER``: Transkun where installed; ``basic-pitch``).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 SOUNDFONTS = (Path("/usr/share/sounds/sf2/FluidR3_GM.sf2"), Path("/usr/share/sounds/sf2/default-GM.sf2"))
-SR = 22050
+SR = 44100  # the render; each transcriber resamples to its own rate
 
 
 def shared() -> Path:

@@ -20,6 +20,9 @@ os.environ["PREFECT_LOGGING_LEVEL"] = "WARNING"
 # and the APFD state (APFD_HOME: dataset, work, caches, inbox) too: the default home is the checkout
 os.environ["APFD_HOME"] = str(_PREFECT_TMP / "apfd-home")
 # the real data stays where the checkout's neighbour has it (its default follows APFD_HOME's parent)
+# the pipeline's tests of videos without MIDI run on basic-pitch (2 s a clip where Transkun takes 10);
+# Transkun's own tests (tests/test_transkun.py, and one extract) ask for it
+os.environ["APFD_TRANSCRIBER"] = "basic-pitch"
 os.environ.setdefault("APFD_SHARED_DATA", str(ROOT.parent / "shared" / "data"))
 
 

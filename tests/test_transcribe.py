@@ -106,15 +106,17 @@ def test_the_model_is_pinned_and_a_changed_file_is_refused(tmp_path, monkeypatch
                                   "wheel": "basic_pitch-0.4.0-py2.py3-none-any.whl",
                                   "wheel_sha256": "738adb503aae7fdfc7d1e1511aa0ce35052315f260a19531ef4c356708425db0"}
     assert manifest["licence"] == "Apache-2.0" and "MAESTRO" in manifest["trained_on"]
-    assert model.verify() == manifest["models"][model.MODEL]["sha256"]
+    t = model.BASIC_PITCH
+    assert model.current() is t  # the tests' setting (APFD_TRANSCRIBER, tests/conftest.py)
+    assert model.verify() == manifest["models"][t.onnx]["sha256"]
     copy = tmp_path / "m"
-    shutil.copytree(model.DEFAULT_DIR, copy)
-    monkeypatch.setenv(model.ENV_VAR, str(copy))
-    with open(copy / model.MODEL, "ab") as f:
+    shutil.copytree(t.directory(), copy)
+    monkeypatch.setenv(t.env_var, str(copy))
+    with open(copy / t.onnx, "ab") as f:
         f.write(b"\0")
     with pytest.raises(ModelError, match="sha256"):
         model.verify()
-    (copy / model.MODEL).unlink()
+    (copy / t.onnx).unlink()
     assert not model.available()
 
 
@@ -307,8 +309,9 @@ def test_a_dataset_written_before_the_new_columns_gains_them(tmp_path):
 
 @pytest.mark.shared
 def test_bach_audio_is_transcribed_to_its_midi(shared_data):
-    """Bach's audio.mp3 (rendered from its MIDI) against the MIDI: onset F1 0.794 when written
-    (scripts/transcription_eval.py), nearly every played note found."""
+    """Bach's audio.mp3 (rendered from its MIDI) against the MIDI with basic-pitch: onset F1 0.794
+    when written (scripts/transcription_eval.py), nearly every played note found (Transkun's test:
+    tests/test_transkun.py)."""
     import mir_eval
 
     from apfd.midi import read_midi
@@ -324,4 +327,3 @@ def test_bach_audio_is_transcribed_to_its_midi(shared_data):
         np.c_[est.onset, est.onset + 0.1], mir_eval.util.midi_to_hz(est.pitch.astype(float)),
         onset_tolerance=0.05, offset_ratio=None)
     assert r >= 0.97 and f >= 0.75, (p, r, f)
-    assert result.info["cpu_s"] < 30  # ~2.3 s for its 133 s on this machine

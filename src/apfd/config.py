@@ -49,6 +49,9 @@ class Settings(BaseSettings):
     # videos without MIDI (catalog entries without ``midi``, inbox videos with sound and no NAME.mid) get
     # their notes from a transcription of their sound; unset: on where the transcription model is installed
     transcribe: bool | None = None
+    # which transcriber: Transkun (piano, MAESTRO) or basic-pitch (small, any instrument); auto: Transkun
+    # where its model is installed (``apfd.transcribe.model``)
+    transcriber: Literal["auto", "transkun", "basic-pitch"] = "auto"
 
     @field_validator("home", "dataset", "work", "cache", "prefect_home", "catalog", "inbox", "corrections",
                      "shared_data", mode="before")
@@ -88,15 +91,6 @@ class Settings(BaseSettings):
                                  "not threads (unset one of them)")
             self.task_runner = "dask"
         return self
-
-    @property
-    def transcription_on(self) -> bool:
-        """``transcribe``, or (unset) whether the transcription model is installed."""
-        if self.transcribe is not None:
-            return self.transcribe
-        from apfd.transcribe.model import available
-
-        return available()
 
     @property
     def dataset_dir(self) -> Path:

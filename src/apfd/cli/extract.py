@@ -93,7 +93,7 @@ def check_transcribable(video: Path, audio: Path | None) -> None:
     transcription model is not installed."""
     from apfd.errors import InputError
     from apfd.transcribe.audio import has_sound
-    from apfd.transcribe.model import available, model_dir
+    from apfd.transcribe.model import available, current
     from apfd.video import check_file
 
     source = check_file(audio, "audio file") if audio is not None else check_file(video, "video")
@@ -101,8 +101,9 @@ def check_transcribable(video: Path, audio: Path | None) -> None:
         raise InputError(f"no --midi given and {source} has no sound track to transcribe the notes from "
                          "(pass --midi, or --audio with the performance's sound)")
     if not available():
-        raise InputError(f"no --midi given and the transcription model is not installed in {model_dir()} "
-                         "(pass --midi, or run models/export_transcription.py)")
+        t = current()
+        raise InputError(f"no --midi given and the transcription model ({t.name}) is not installed in "
+                         f"{t.directory()} (pass --midi, or run {t.exporter})")
 
 
 def overlay_companions(overlay: Path) -> tuple[Path, Path]:

@@ -85,9 +85,9 @@ def transcribing(transcribe: bool | None) -> bool:
     """``transcribe`` as given, else the setting (``APFD_TRANSCRIBE``: on where the model is installed)."""
     if transcribe is not None:
         return transcribe
-    from apfd.config import settings
+    from apfd.transcribe.model import transcription_on
 
-    return settings().transcription_on
+    return transcription_on()
 
 
 def read_inbox(inbox: Path, max_wait_s: float, now: float | None = None,

@@ -81,10 +81,10 @@ def transcription_sha256() -> str | None:
 
 def check_transcription(entry: CatalogEntry) -> None:
     """An entry without MIDI needs transcription on (``APFD_TRANSCRIBE``); InputError otherwise."""
-    from apfd.config import settings
     from apfd.errors import InputError
+    from apfd.transcribe.model import transcription_on
 
-    if entry.midi is None and not settings().transcription_on:
+    if entry.midi is None and not transcription_on():
         raise InputError(f"{entry.video_id} has no MIDI and transcription is off (APFD_TRANSCRIBE, or the "
                          "transcription model is not installed)")
 

@@ -1,9 +1,10 @@
 """The transcription stage: a file's sound -> :class:`Transcription` (notes + per-note confidence).
 
-Memory is bounded: the sound is decoded 10 s at a time, the model sees ``BATCH`` windows at a
-time, and the decoder holds about 73 s of posteriors (:class:`~apfd.transcribe.decode.SegmentDecoder`),
-so the cost grows with the length only through the notes kept. ``progress(done_s, total_s)`` is
-called after each batch; the stop flag (:mod:`apfd.stop`) is checked before each.
+Memory is bounded: the sound is decoded 10 s at a time and either transcriber holds a few seconds
+of it: Transkun one 16-s segment (:mod:`apfd.transcribe.transkun`), basic-pitch ``BATCH`` windows
+and about 73 s of posteriors (:class:`~apfd.transcribe.decode.SegmentDecoder`), so the cost grows
+with the length only through the notes kept. ``progress(done_s, total_s)`` is called after each
+segment or batch; the stop flag (:mod:`apfd.stop`) is checked before each.
 """
 
 from __future__ import annotations
@@ -18,9 +19,9 @@ import numpy as np
 from apfd import stop
 from apfd.errors import InputError
 from apfd.midi import Notes
-from apfd.transcribe import audio, windows
+from apfd.transcribe import audio, transkun, windows
 from apfd.transcribe.decode import DecodedNote, DecodeParams, SegmentDecoder
-from apfd.transcribe.model import INPUT, OUTPUTS, describe, load_session
+from apfd.transcribe.model import INPUT, OUTPUTS, TRANSKUN, Transcriber, current, describe, load_session
 
 BATCH = 4  # windows per model call (~7 s of sound)
 #: progress(done seconds, total seconds)
@@ -74,47 +75,82 @@ def posteriors(blocks: Iterator[np.ndarray], session, on_batch: Callable[[int], 
 
 
 def transcribe(path: Path, *, progress: TranscribeProgress | None = None, params: DecodeParams = DecodeParams(),
-               threads: int = 2) -> Transcription:
-    """The notes of ``path``'s sound track (a video or an audio file); InputError when it has none
-    or the sound is silent."""
+               threads: int = 2, transcriber: Transcriber | None = None) -> Transcription:
+    """The notes of ``path``'s sound track (a video or an audio file) by ``transcriber`` (default:
+    the one in use, ``apfd.transcribe.model.current``); InputError when it has none or it is empty.
+    ``params`` are basic-pitch's decoding knobs (Transkun decodes without any)."""
     path = Path(path)
     if not audio.has_sound(path):
         raise InputError(f"no sound track to transcribe in {path}")
+    t = transcriber or current()
     t0, cpu0 = time.perf_counter(), time.process_time()
-    session = load_session(threads)
     total = audio.duration_s(path) or 0.0
-    counted = {"samples": 0, "windows": 0}
+    session = load_session(t, threads)
+    counted = {"samples": 0}
 
-    def blocks() -> Iterator[np.ndarray]:
-        for block in audio.iter_blocks(path):
+    def report(done: float) -> None:
+        if progress:
+            done = min(done, max(total, 1e-9))
+            progress(done, max(total, done))
+
+    def blocks(sr: int) -> Iterator[np.ndarray]:
+        for block in audio.iter_blocks(path, sr=sr):
             counted["samples"] += len(block)
             yield block
 
-    def on_batch(n: int) -> None:
-        counted["windows"] += n
-        if progress:
-            done = min(counted["windows"] * windows.HOP / audio.SAMPLE_RATE, max(total, 1e-9))
-            progress(done, max(total, done))
-
-    decoder = SegmentDecoder(params)
-    found: list[DecodedNote] = []
-    for frames, onsets in posteriors(blocks(), session, on_batch):
-        found.extend(decoder.feed(frames, onsets))
-    found.extend(decoder.finish())
-    n_samples = counted["samples"]
-    if n_samples == 0:
+    if t is TRANSKUN:
+        result = _transkun(blocks(transkun.SAMPLE_RATE), session, t, report)
+        sr, knobs = transkun.SAMPLE_RATE, {}
+    else:
+        result = _basic_pitch(blocks(audio.SAMPLE_RATE), session, params, report, lambda: counted["samples"])
+        sr, knobs = audio.SAMPLE_RATE, {"params": {k: getattr(params, k) for k in params.__dataclass_fields__}}
+    if counted["samples"] == 0:
         raise InputError(f"the sound track of {path} is empty")
-    last = windows.n_frames(n_samples)
-    found = [n for n in found if n.start < last]
-    duration = n_samples / audio.SAMPLE_RATE
-    result = from_decoded(found, duration)
+    duration = counted["samples"] / sr
+    result.duration_s = duration
     wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
-    result.info = {**describe(), "params": {k: getattr(params, k) for k in params.__dataclass_fields__},
-                   "duration_s": round(duration, 3), "n_notes": len(result),
+    result.info = {**describe(t), **knobs, "duration_s": round(duration, 3), "n_notes": len(result),
                    "wall_s": round(wall, 3), "cpu_s": round(cpu, 3)}
     if progress:
         progress(duration, duration)
     return result
+
+
+def _transkun(blocks: Iterator[np.ndarray], session, t: Transcriber,
+              report: Callable[[float], None]) -> Transcription:
+    weights = transkun.load_weights(t.directory() / t.others[0])
+
+    def backbone(features: np.ndarray) -> np.ndarray:
+        stop.check()
+        return session.run(None, {"features": features})[0]
+
+    events = transkun.transcribe_stream(blocks, backbone, weights, on_segment=report)
+    if not events:
+        empty = np.zeros(0)
+        return Transcription(Notes.from_arrays(empty, empty, empty, empty), np.zeros(0, np.float32), 0.0)
+    onset = np.array([e.start for e in events])
+    pitch = np.array([e.pitch for e in events])
+    conf = np.array([e.confidence for e in events], np.float32)
+    notes = Notes.from_arrays(onset, np.array([e.end for e in events]), pitch,
+                              np.clip([e.velocity for e in events], 1, 127))
+    return Transcription(notes, conf[np.lexsort((pitch, onset))], 0.0)
+
+
+def _basic_pitch(blocks: Iterator[np.ndarray], session, params: DecodeParams, report: Callable[[float], None],
+                 n_samples: Callable[[], int]) -> Transcription:
+    done = {"windows": 0}
+
+    def on_batch(n: int) -> None:
+        done["windows"] += n
+        report(done["windows"] * windows.HOP / audio.SAMPLE_RATE)
+
+    decoder = SegmentDecoder(params)
+    found: list[DecodedNote] = []
+    for frames, onsets in posteriors(blocks, session, on_batch):
+        found.extend(decoder.feed(frames, onsets))
+    found.extend(decoder.finish())
+    last = windows.n_frames(n_samples())
+    return from_decoded([n for n in found if n.start < last], n_samples() / audio.SAMPLE_RATE)
 
 
 def from_decoded(found: list[DecodedNote], duration_s: float) -> Transcription:
