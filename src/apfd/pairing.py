@@ -16,6 +16,10 @@ the tips themselves, ``FingerAssigner.search_x``):
   fingertips fit at its own best lag (within +-``WINDOW_RADIUS_S``) than near the line. A recorded
   MIDI leaves every window on the line; another take (rubato, another tempo, a passage repeated
   or skipped) leaves windows off it.
+- **Do the keys keep that clock?** Where the fingertips rest over a whole figure they cannot time a
+  press finer than a few tenths of a second; the keys themselves can (``apfd.pairing_keys``: each
+  key's brightness moves within a frame or two of its onset). Windows whose notes' keys move
+  away from one clock line refuse a take that the fingertips let through (smooth rubato).
 
 The verdict is ``paired``, ``unpaired`` (with the evidence as reasons) or ``untested`` (too few
 notes inside the video with a hand seen to tell a recorded MIDI from chance). Each note also gets a ``support`` (its window's share of belief
@@ -29,7 +33,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from apfd.assignment.assigner import FingerAssigner, KeyTargets, key_targets
+from apfd.keyboard.presses import key_motion
 from apfd.midi import Notes
+from apfd.pairing_keys import KeyClock, key_clock
 
 HIT_TOLERANCE = 0.6  # a fingertip within this many key widths of the key's centre is on it
 DEPTH_SLACK = 0.15  # key lengths outside the key's depth range still counted (landmark error)
@@ -80,6 +86,8 @@ class Pairing:
     support: np.ndarray | None = field(default=None, repr=False)
     #: the pipeline went on with it: paired, or untested at a given offset (False: allowed anyway)
     accepted: bool = True
+    #: the keys' own clock (``apfd.pairing_keys``), None where the keys' brightness was not measured
+    key_clock: "KeyClock | None" = None
 
     @property
     def paired(self) -> bool:
@@ -167,6 +175,7 @@ class Pairing:
             "windows": [[r(t, 3), r(lag), r(d), r(e)] for t, lag, d, e in self.windows],
             "notes_outside_video": self.notes_outside_video,
             "video_span_s": self.video_span_s,
+            "key_clock": None if self.key_clock is None else self.key_clock.to_json(),
         }
 
 
@@ -249,6 +258,9 @@ def _check(assigner: FingerAssigner, notes: Notes, offset: float, seed: int, cov
     slope, ref, line_offset, windows, support = _clock(assigner, notes, targets, offset, inside)
     pairing = Pairing("paired", [], n_inside, hit_share, null_share, null_sd, slope, ref, line_offset, windows,
                       support=support, **coverage)
+    if assigner.key_light is not None:
+        pairing.key_clock = key_clock(_motion(assigner), notes.pitch.astype(np.int64) - assigner.keyboard.lowest_pitch,
+                                      notes.onset, pairing.offsets(notes) + notes.onset, assigner.fps)
     if null_share >= NULL_SATURATED:  # a trill, a held figure: every key is covered whatever the timing
         pairing.verdict = "untested"
         pairing.reasons = [f"the hands cover the MIDI's keys whatever its timing ({100 * hit_share:.0f} % on their "
@@ -289,7 +301,18 @@ def _reasons(p: Pairing) -> list[str]:
     elif p.windows and max(w[3] for w in p.windows) > MAX_WINDOW_EVIDENCE:
         t, lag, _, e = max(p.windows, key=lambda w: w[3])
         reasons.append(f"the passage near {t:.0f} s fits {lag:+.2f} s off the others' clock ({e:.1f} nats)")
+    if p.key_clock is not None and p.key_clock.off_clock:
+        reasons.append(p.key_clock.reason())
     return reasons
+
+
+def _motion(assigner: FingerAssigner) -> np.ndarray:
+    """The keys' z-scored motion of the assigner's video, computed once."""
+    cached = getattr(assigner, "_key_motion", None)
+    if cached is None:
+        cached = key_motion(assigner.key_light)
+        assigner._key_motion = cached
+    return cached
 
 
 def _clock(assigner: FingerAssigner, notes: Notes, targets: KeyTargets, offset: float,

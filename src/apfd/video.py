@@ -242,6 +242,10 @@ def iter_frames(path: Path, start: int = 0, stop: int | None = None, step: int =
         cap.release()
 
 
+#: 8-bit pixel formats whose first plane is the luma, one byte a pixel
+LUMA_FIRST = frozenset({"yuv420p", "yuvj420p", "yuv422p", "yuvj422p", "yuv444p", "yuvj444p", "nv12", "nv21"})
+
+
 class LazyFrame:
     """A decoded frame kept as FFmpeg gave it, converted to BGR only when first asked for.
 
@@ -259,6 +263,19 @@ class LazyFrame:
         self._bgr: np.ndarray | None = None
         self._rotation = rotation
         self._turn = turn
+
+    def grey(self) -> np.ndarray:
+        """The frame's brightness, upright and turned as :meth:`bgr`: an upright 8-bit planar YUV
+        frame's luma plane itself (no copy, no conversion: its range is the codec's, which a
+        relative measure does not mind; ~0.01 ms against ~0.5 for a grey conversion), else grey."""
+        if self._bgr is not None:
+            return cv2.cvtColor(self._bgr, cv2.COLOR_BGR2GRAY)
+        frame = self._frame
+        if frame.format.name in LUMA_FIRST and self._rotation == 0 and self._turn is None:
+            plane = frame.planes[0]
+            return np.frombuffer(plane, np.uint8).reshape(frame.height, plane.line_size)[:, :frame.width]
+        grey = upright(frame.to_ndarray(format="gray"), self._rotation)
+        return grey if self._turn is None else self._turn.apply(grey)
 
     def bgr(self) -> np.ndarray:
         if self._bgr is None:

@@ -187,11 +187,15 @@ class FingerAssigner:
     """Scores fingertips against notes; built once per video, reused per offset."""
 
     def __init__(self, landmarks: np.ndarray, keyboard: KeyboardGeometry, fps: float,
-                 params: AssignParams = AssignParams(), model_frames: np.ndarray | None = None):
+                 params: AssignParams = AssignParams(), model_frames: np.ndarray | None = None,
+                 key_light: np.ndarray | None = None):
         self.params = params
         self.fps = float(fps)
         self.keyboard = keyboard
-        self._source = (landmarks, keyboard, self.fps, params, model_frames)
+        #: [n_frames, n_keys] the keys' own brightness (``apfd.keyboard.presses``; the pairing
+        #: test's second clock), None where it was not measured
+        self.key_light = key_light
+        self._source = (landmarks, keyboard, self.fps, params, model_frames, key_light)
         #: [n_frames] with sparse model frames (a survey pass): how much a note whose onset falls on
         #: each frame says in :meth:`fit`, 1 on a model frame, down to 0 at ``SPARSE_REACH`` frames
         #: from one; None: every frame's fingertips are evidence

@@ -40,10 +40,13 @@ class HandTrack:
     #: the hands' patches where the model saw them (:class:`~apfd.hands.glimpse.Glimpses`; the
     #: survey's, for the press looks); not saved
     glimpses: "Glimpses | None" = None
+    #: float16 [n_frames, n_keys] each key's brightness at its far end (``apfd.keyboard.presses``),
+    #: NaN where the frame was not decoded; None where it was not measured
+    key_light: np.ndarray | None = None
 
     def fingerprint_parts(self) -> tuple:
         """The track's content for cache keys (``apfd.fingerprint``): not its timings."""
-        return (self.landmarks, self.scores, self.frame_seen, self.sampling, self.raw, self.crops)
+        return (self.landmarks, self.scores, self.frame_seen, self.sampling, self.raw, self.crops, self.key_light)
 
     @classmethod
     def empty(cls, n_frames: int) -> "HandTrack":
@@ -66,7 +69,8 @@ class HandTrack:
     def to_bytes(self) -> bytes:
         """The ``.npz`` content (``hands.npz`` of an extraction), for atomic writers."""
         buf = io.BytesIO()
-        np.savez_compressed(buf, landmarks=self.landmarks, scores=self.scores, frame_seen=self.frame_seen)
+        extra = {} if self.key_light is None else {"key_light": self.key_light}
+        np.savez_compressed(buf, landmarks=self.landmarks, scores=self.scores, frame_seen=self.frame_seen, **extra)
         return buf.getvalue()
 
     def interpolated(self, max_gap: int) -> "HandTrack":
@@ -77,7 +81,7 @@ class HandTrack:
         frames the models saw.
         """
         out = HandTrack(self.landmarks.copy(), self.scores.copy(), self.frame_seen.copy(), dict(self.timings),
-                        dict(self.sampling), crops=self.crops)
+                        dict(self.sampling), crops=self.crops, key_light=self.key_light)
         done = np.flatnonzero(self.frame_seen)
         present = self.seen()
         for a, b in zip(done[:-1], done[1:]):
@@ -102,7 +106,8 @@ class HandTrack:
         try:
             with np.load(Path(path)) as z:
                 t = cls(z["landmarks"].astype(np.float32), z["scores"].astype(np.float32),
-                        z["frame_seen"].astype(bool))
+                        z["frame_seen"].astype(bool),
+                        key_light=z["key_light"].astype(np.float16) if "key_light" in z.files else None)
         except (OSError, KeyError, ValueError) as exc:
             raise InputError(f"unreadable hand track {path}: {exc}".replace("\n", " ")) from None
         if t.landmarks.shape[1:] != (2, N_LANDMARKS, 3) or len(t.scores) != len(t.landmarks):

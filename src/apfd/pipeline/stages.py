@@ -131,12 +131,28 @@ def survey_hands(info: VideoInfo, keyboard: KeyboardGeometry, frame_step: int, t
             survey = track_video(frames, info.n_frames, keyboard, progress=report, params=survey_params(tracker))
         survey.sampling["survey"] = True
         return survey
-    frames = prefetch(iter_lazy_frames(info.path, step=frame_step, orientation=keyboard.orientation),
-                      depth=_queue_depth(info))
+    light = np.full((info.n_frames, keyboard.n_keys), np.nan, np.float16)  # an hour at 30 fps: 19 MB
+    frames = prefetch(_measuring_keys(iter_lazy_frames(info.path, step=frame_step, orientation=keyboard.orientation),
+                                      keyboard, light), depth=_queue_depth(info))
     with _opencv_threads(1):
         track = track_video(frames, info.n_frames, keyboard, progress=report, params=tracker, spacing=frame_step)
     track.glimpses = None  # the hands' patches serve a survey's press looks only (not kept in the cache)
+    track.key_light = light
     return track.interpolated(frame_step) if frame_step > 1 else track
+
+
+def _measuring_keys(frames, keyboard: KeyboardGeometry, light: np.ndarray | None):
+    """``frames`` as they are, each key's brightness written into ``light`` on the way (in the
+    decoding thread: ~0.3 ms a frame, ``apfd.keyboard.presses``); ``light`` None: nothing measured."""
+    import cv2
+
+    from apfd.keyboard.presses import KeyLightMeter
+
+    meter = KeyLightMeter(keyboard) if light is not None else None
+    for i, frame in frames:
+        if meter is not None and 0 <= i < len(light):
+            light[i] = meter(frame.grey() if hasattr(frame, "grey") else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY))
+        yield i, frame
 
 
 def track_hands(info: VideoInfo, keyboard: KeyboardGeometry, notes: Notes, survey: HandTrack,
@@ -202,7 +218,7 @@ def _opencv_threads(n: int):
 def build_assigner(info: VideoInfo, keyboard: KeyboardGeometry, track, assign: AssignParams) -> FingerAssigner:
     """The fingertip scorer of the final track, built once and shared by the offset's refinement
     and the assignment."""
-    return FingerAssigner(track.landmarks, keyboard, info.fps, assign)
+    return FingerAssigner(track.landmarks, keyboard, info.fps, assign, key_light=getattr(track, "key_light", None))
 
 
 def build_survey_assigner(info: VideoInfo, keyboard: KeyboardGeometry, survey, assign: AssignParams) -> FingerAssigner:
