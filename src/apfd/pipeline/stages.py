@@ -141,17 +141,15 @@ def survey_hands(info: VideoInfo, keyboard: KeyboardGeometry, frame_step: int, t
     return track.interpolated(frame_step) if frame_step > 1 else track
 
 
-def _measuring_keys(frames, keyboard: KeyboardGeometry, light: np.ndarray | None):
+def _measuring_keys(frames, keyboard: KeyboardGeometry, light: np.ndarray):
     """``frames`` as they are, each key's brightness written into ``light`` on the way (in the
-    decoding thread: ~0.3 ms a frame, ``apfd.keyboard.presses``); ``light`` None: nothing measured."""
-    import cv2
-
+    decoding thread, from the frame's luma: ~0.07 ms a frame; ``apfd.keyboard.presses``)."""
     from apfd.keyboard.presses import KeyLightMeter
 
-    meter = KeyLightMeter(keyboard) if light is not None else None
+    meter = KeyLightMeter(keyboard)
     for i, frame in frames:
-        if meter is not None and 0 <= i < len(light):
-            light[i] = meter(frame.grey() if hasattr(frame, "grey") else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY))
+        if 0 <= i < len(light):
+            light[i] = meter(frame.grey())
         yield i, frame
 
 
