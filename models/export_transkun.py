@@ -19,11 +19,8 @@ include torchaudio, of which only ``melscale_fbanks`` is called, for a buffer th
 
 from __future__ import annotations
 
-import argparse
 import io
 import json
-import shutil
-import subprocess
 import sys
 import tempfile
 import types
@@ -223,43 +220,12 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
 
 def check(wheel: Path, models_dir: Path) -> int:
     """Export into a temp dir; compare every written file with the one in ``models_dir``."""
-    with tempfile.TemporaryDirectory(prefix="apfd-transkun-check-") as tmp:
-        export(wheel, Path(tmp))
-        bad = [name for name in FILES if not (models_dir / name).is_file()
-               or (models_dir / name).read_bytes() != (Path(tmp) / name).read_bytes()]
-    for name in FILES:
-        print(f"{name}: {'MISMATCH' if name in bad else 'ok'}")
-    if bad:
-        print(f"check failed for {', '.join(bad)}", file=sys.stderr)
-        return 1
-    print("check ok: the wheel gives byte-identical files")
-    return 0
+    return wheels.check_reexport(export, wheel, models_dir, FILES, "apfd-transkun-check-")
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--wheel", type=Path, help="use this wheel instead of downloading it")
-    ap.add_argument("--out-dir", type=Path, default=OUT_DIR, help="where to write (default: models/transkun/)")
-    ap.add_argument("--check", action="store_true", help="export into a temp dir and compare with --out-dir")
-    args = ap.parse_args(argv)
-    tmp = None
-    try:
-        if args.wheel is not None:
-            wheel = args.wheel
-        else:
-            tmp = tempfile.mkdtemp(prefix="apfd-wheel-")
-            wheel = download_wheel(Path(tmp))
-        if args.check:
-            return check(wheel, args.out_dir)
-        manifest = export(wheel, args.out_dir)
-        print(f"{manifest['models'][BACKBONE]['sha256']}  {BACKBONE}")
-        return 0
-    except (ExportError, subprocess.CalledProcessError, zipfile.BadZipFile, KeyError) as exc:
-        print(f"export_transkun: {exc}", file=sys.stderr)
-        return 1
-    finally:
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
+    return wheels.exporter_main(argv, name="export_transkun", doc=__doc__, out_dir=OUT_DIR, model=BACKBONE,
+                                download=download_wheel, export=export, check=check)
 
 
 if __name__ == "__main__":
