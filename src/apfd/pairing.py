@@ -33,7 +33,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from apfd.assignment.assigner import FingerAssigner, KeyTargets, key_targets
-from apfd.keyboard.presses import key_motion
 from apfd.midi import Notes
 from apfd.pairing_keys import KeyClock, key_clock
 
@@ -259,7 +258,7 @@ def _check(assigner: FingerAssigner, notes: Notes, offset: float, seed: int, cov
     pairing = Pairing("paired", [], n_inside, hit_share, null_share, null_sd, slope, ref, line_offset, windows,
                       support=support, **coverage)
     if assigner.key_light is not None:
-        pairing.key_clock = key_clock(_motion(assigner), notes.pitch.astype(np.int64) - assigner.keyboard.lowest_pitch,
+        pairing.key_clock = key_clock(assigner.key_motion, notes.pitch.astype(np.int64) - assigner.keyboard.lowest_pitch,
                                       notes.onset, pairing.offsets(notes) + notes.onset, assigner.fps)
     if null_share >= NULL_SATURATED:  # a trill, a held figure: every key is covered whatever the timing
         pairing.verdict = "untested"
@@ -305,14 +304,6 @@ def _reasons(p: Pairing) -> list[str]:
         reasons.append(p.key_clock.reason())
     return reasons
 
-
-def _motion(assigner: FingerAssigner) -> np.ndarray:
-    """The keys' z-scored motion of the assigner's video, computed once."""
-    cached = getattr(assigner, "_key_motion", None)
-    if cached is None:
-        cached = key_motion(assigner.key_light)
-        assigner._key_motion = cached
-    return cached
 
 
 def _clock(assigner: FingerAssigner, notes: Notes, targets: KeyTargets, offset: float,

@@ -18,6 +18,7 @@ out of order).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -234,6 +235,13 @@ class FingerAssigner:
     def fingerprint_parts(self) -> tuple:
         """What the scores depend on, for content cache keys (``apfd.fingerprint``)."""
         return self._source
+
+    @cached_property
+    def key_motion(self) -> np.ndarray | None:
+        """[n_frames, n_keys] the keys' z-scored motion (``apfd.keyboard.presses``), None unmeasured."""
+        from apfd.keyboard.presses import key_motion
+
+        return None if self.key_light is None else key_motion(self.key_light)
 
     # -- frames of each press -------------------------------------------------
     def press_frames(self, notes: Notes, offset: float) -> tuple[np.ndarray, np.ndarray]:
